@@ -1,0 +1,1 @@
+"""Built-in backbones plugins (importing this package registers them)."""

@@ -1,0 +1,1 @@
+"""Built-in body_models plugins (importing this package registers them)."""

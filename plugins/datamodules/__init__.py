@@ -1,0 +1,1 @@
+"""Built-in datamodules plugins (importing this package registers them)."""

@@ -1,0 +1,1 @@
+"""Built-in human_priors plugins (importing this package registers them)."""

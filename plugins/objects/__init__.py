@@ -1,0 +1,1 @@
+"""Built-in objects plugins (importing this package registers them)."""

@@ -1,0 +1,1 @@
+"""Built-in spatial plugins (importing this package registers them)."""

@@ -1,0 +1,1 @@
+"""Built-in temporal plugins (importing this package registers them)."""
