@@ -1,0 +1,92 @@
+"""The paper's backbone: a frozen DINOv3 ViT-L/16 giving a dense patch-feature map (Sec. 3.2).
+
+DINOv3 ViT-L/16: 24 layers, 1024 wide, 16 heads, patch 16, 1 CLS + 4 register tokens before the
+patch tokens, 2-D RoPE over patch coordinates (so any image side that is a multiple of 16 works),
+ImageNet mean/std input normalisation. The model is transformers' ``DINOv3ViTModel``; the
+weights come from a local path in any of the three published layouts (:mod:`.dinov3_weights`).
+
+The backbone is frozen: its parameters never require gradients, it stays in eval mode whatever
+``train()`` is called with, and it runs under ``no_grad``. Its weights are left out of the
+module's ``state_dict`` (they are re-read from ``checkpoint``), so a THO checkpoint stays small
+and never redistributes the DINOv3 weights; loading a state dict without them is not an error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import nn
+
+from tho.registry import register
+
+from .dinov3_weights import VARIANTS, hf_config, load_dinov3
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+_DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
+
+
+@dataclass
+class DINOv3Config:
+    checkpoint: str = ""  # transformers folder, timm file or Meta .pth (see dinov3_weights)
+    variant: Literal["vits16", "vits16plus", "vitb16", "vitl16", "vith16plus"] = "vitl16"
+    random_init: bool = False  # no weights, same speed: for benchmarks only
+    precision: Literal["fp32", "bf16", "fp16"] = "fp32"  # ViT compute dtype; features come out fp32
+
+
+@register("backbone", "dinov3", config=DINOv3Config)
+class DINOv3Backbone(nn.Module):
+    """Frozen DINOv3 ViT. ``forward(rgb [B, 3, S, S] in [0, 1]) -> [B, C, S/16, S/16]``."""
+
+    stride = 16
+    frozen = True
+
+    def __init__(self, cfg: DINOv3Config):
+        super().__init__()
+        if cfg.variant not in VARIANTS:
+            raise ValueError(f"model.backbone.variant must be one of {sorted(VARIANTS)}, got {cfg.variant!r}")
+        if cfg.random_init:
+            from transformers import DINOv3ViTModel
+
+            vit = DINOv3ViTModel(hf_config(cfg.variant))
+        else:
+            vit = load_dinov3(cfg.checkpoint, cfg.variant)
+        self.dtype = _DTYPES[cfg.precision]
+        self.vit = vit.to(self.dtype).eval().requires_grad_(False)
+        self.out_channels = int(vit.config.hidden_size)
+        self.num_prefix_tokens = 1 + int(vit.config.num_register_tokens)
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+        self._weight_names = list(self.vit.state_dict())
+        self.vit.register_state_dict_post_hook(self._drop_weights)
+        self.vit.register_load_state_dict_pre_hook(self._keep_weights)
+
+    @staticmethod
+    def _drop_weights(module: nn.Module, state_dict: dict, prefix: str, local_metadata: dict) -> None:
+        for key in [k for k in state_dict if k.startswith(prefix)]:
+            del state_dict[key]
+
+    def _keep_weights(self, module: nn.Module, state_dict: dict, prefix: str, *args) -> None:
+        # a state dict without the ViT weights (ours) leaves the loaded weights in place
+        for name in self._weight_names:
+            if prefix + name not in state_dict:
+                try:
+                    state_dict[prefix + name] = module.get_parameter(name)
+                except AttributeError:
+                    state_dict[prefix + name] = module.get_buffer(name)
+
+    def train(self, mode: bool = True) -> "DINOv3Backbone":
+        super().train(mode)
+        self.vit.eval()
+        return self
+
+    def forward(self, rgb: torch.Tensor) -> torch.Tensor:
+        B, _, H, W = rgb.shape
+        if H % self.stride or W % self.stride:
+            raise ValueError(f"DINOv3 needs image sides that are multiples of 16, got {H} x {W} (data.crop.size)")
+        with torch.no_grad():
+            x = ((rgb - self.mean) / self.std).to(self.dtype)
+            tokens = self.vit(pixel_values=x).last_hidden_state[:, self.num_prefix_tokens :]
+        return tokens.transpose(1, 2).reshape(B, self.out_channels, H // self.stride, W // self.stride).float()

@@ -1,0 +1,32 @@
+"""The "w/o SCAT" ablation (paper Table 2): object tokens pass through, ``f^O = F^O``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+from torch import nn
+
+from tho.registry import register
+
+
+@dataclass
+class NoSpatialConfig:
+    """No options."""
+
+
+@register("spatial", "none", config=NoSpatialConfig)
+class NoSpatial(nn.Module):
+    """Identity on the object tokens. ``(obj [B, N_o, D], human [B, N_h, D] | None) -> obj``."""
+
+    uses_human_tokens = False  # THONet then does not encode F^H
+
+    def __init__(self, cfg: NoSpatialConfig, *, dim: int):
+        super().__init__()
+        self.dim = dim
+        self.record_attention = False
+        self.last_attention: Optional[torch.Tensor] = None
+
+    def forward(self, obj: torch.Tensor, human: Optional[torch.Tensor]) -> torch.Tensor:
+        return obj

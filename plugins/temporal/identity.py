@@ -1,0 +1,30 @@
+"""The "w/o TIAT" ablation (paper Table 3): no temporal block, ``f^token`` is used as is."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+from torch import nn
+
+from tho.registry import register
+
+
+@dataclass
+class NoTemporalConfig:
+    """No options."""
+
+
+@register("temporal", "none", config=NoTemporalConfig)
+class NoTemporal(nn.Module):
+    """Identity over time: single-frame prediction. ``[B, T, D] -> [B, T, D]``."""
+
+    receptive_field = 0
+
+    def __init__(self, cfg: NoTemporalConfig, *, dim: int):
+        super().__init__()
+        self.dim = dim
+
+    def forward(self, x: torch.Tensor, mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+        return x

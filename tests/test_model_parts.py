@@ -1,0 +1,197 @@
+"""The core parts of THONet: token sampling, vertex encoder (Sec. 3.2), global motion tokenizer
+(Sec. 3.4) and the parameter heads."""
+
+from __future__ import annotations
+
+import pytest
+import roma
+import torch
+
+from tho.geometry import apply_rigid, matrix_to_rot6d, rot6d_to_matrix
+from tho.model import (
+    GlobalMotionTokenizer,
+    HeadsConfig,
+    HumanHead,
+    ObjectHead,
+    ObjectInitializer,
+    TokenizerConfig,
+    VertexEncoder,
+    VertexEncoderConfig,
+    farthest_point_sampling,
+    global_context,
+    human_token_indices,
+    masked_average_pool,
+    sample_features,
+)
+from tho_plugins.spatial.scat import SCAT, SCATConfig
+
+D, C = 32, 12
+
+
+def _K(f: float, c: float) -> torch.Tensor:
+    return torch.tensor([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
+
+
+def _point_at(K: torch.Tensor, u: float, v: float, z: float) -> torch.Tensor:
+    return torch.tensor([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z])
+
+
+# --------------------------------------------------------------------------- token sampling
+def test_farthest_point_sampling_is_deterministic_and_farthest():
+    line = torch.stack([torch.arange(10.0), torch.zeros(10), torch.zeros(10)], dim=1)
+    # 0, then the far end, then the tie between 4 and 5 (both 4 away) goes to the lower index
+    assert farthest_point_sampling(line, 3).tolist() == [0, 9, 4]
+    pts = torch.randn(500, 3, generator=torch.Generator().manual_seed(0))
+    a = human_token_indices(pts, 40)
+    assert a[0] == 0 and len(set(a.tolist())) == 40
+    assert torch.equal(a, human_token_indices(pts.double(), 40))
+    with pytest.raises(ValueError, match="cannot choose"):
+        farthest_point_sampling(pts, 501)
+
+
+# --------------------------------------------------------------------------- vertex encoder
+def test_bilinear_sampling_uses_pixel_centres():
+    """A point projecting to the centre of feature cell (i, j) samples exactly that cell."""
+    stride, h, w = 8, 4, 6
+    feats = torch.randn(1, C, h, w)
+    K = _K(50.0, 20.0)
+    centre = _point_at(K, (2 + 0.5) * stride, (1 + 0.5) * stride, 3.0)  # cell (row 1, col 2)
+    between = _point_at(K, 3 * stride, 1.5 * stride, 2.0)  # halfway between columns 2 and 3
+    outside = _point_at(K, -40.0, 10.0, 2.0)
+    out = sample_features(feats, K[None], torch.stack([centre, between, outside])[None], stride)[0]
+    torch.testing.assert_close(out[0], feats[0, :, 1, 2])
+    torch.testing.assert_close(out[1], (feats[0, :, 1, 2] + feats[0, :, 1, 3]) / 2)
+    torch.testing.assert_close(out[2], torch.zeros(C))
+
+
+def test_masked_average_pool():
+    feats = torch.randn(2, C, 4, 4)
+    mask = torch.zeros(2, 1, 32, 32)
+    mask[0, :, 8:16, 16:24] = 1.0  # exactly feature cell (1, 2) at stride 8
+    torch.testing.assert_close(masked_average_pool(feats, mask)[0], feats[0, :, 1, 2])
+    torch.testing.assert_close(masked_average_pool(feats, mask)[1], torch.zeros(C))  # empty mask
+    mask[0, :, 8:16, 24:32] = 0.5  # half-weight cell (1, 3)
+    expected = (feats[0, :, 1, 2] + 0.5 * feats[0, :, 1, 3]) / 1.5
+    torch.testing.assert_close(masked_average_pool(feats, mask)[0], expected)
+
+
+def test_object_initialisation_is_relative_to_the_prior_pelvis():
+    torch.manual_seed(0)
+    init = ObjectInitializer(C, 16)
+    feats, mask = torch.randn(3, C, 4, 4), torch.ones(3, 1, 32, 32)
+    R_pelvis, p_pelvis = roma.random_rotmat(3), torch.randn(3, 3)
+    R, T = init(feats, mask, R_pelvis, p_pelvis)
+    torch.testing.assert_close(R, R_pelvis)  # untrained: at the pelvis, pelvis-oriented
+    torch.testing.assert_close(T, p_pelvis)
+    torch.nn.init.normal_(init.mlp.last.weight, std=0.1)
+    R, T = init(feats, mask, R_pelvis, p_pelvis)
+    raw = init.mlp(masked_average_pool(feats, mask))
+    R0, T0 = rot6d_to_matrix(init.identity_6d + raw[:, :6]), raw[:, 6:]
+    V = torch.randn(3, 10, 3)
+    local = apply_rigid(V, R0, T0)  # R0 V + T0, the human frame
+    torch.testing.assert_close(apply_rigid(V, R, T), apply_rigid(local, R_pelvis, p_pelvis))
+
+
+def _encoder_inputs(n=2, n_o=6, S=32):
+    g = torch.Generator().manual_seed(1)
+    K = _K(40.0, S / 2).expand(n, 3, 3)
+    body = torch.randn(n, 9, 3, generator=g) * 0.2 + torch.tensor([0.0, 0.0, 3.0])
+    return dict(
+        feats=torch.randn(n, C, S // 8, S // 8, generator=g),
+        obj_mask=(torch.rand(n, 1, S, S, generator=g) > 0.5).float(),
+        K_crop=K,
+        human_verts=body[:, :6],
+        joints=body[:, 6:],
+        obj_points=torch.randn(n, n_o, 3, generator=g) * 0.1,
+        R_pelvis=roma.random_rotmat(n),
+    )
+
+
+def test_vertex_encoder_shapes_and_stride_check():
+    torch.manual_seed(0)
+    enc = VertexEncoder(C, D, VertexEncoderConfig(init_hidden=16), stride=8)
+    out = enc(**_encoder_inputs())
+    assert out.human.shape == (2, 6, D) and out.joints.shape == (2, 3, D) and out.object.shape == (2, 6, D)
+    assert out.init_R.shape == (2, 3, 3) and out.init_T.shape == (2, 3)
+    wrong = VertexEncoder(C, D, VertexEncoderConfig(feature_stride=16), stride=8)
+    with pytest.raises(ValueError, match="feature_stride"):
+        wrong(**_encoder_inputs())
+
+
+def test_sampling_gradient_option_changes_gradients_not_outputs():
+    inputs = _encoder_inputs()
+    grads, outs = [], []
+    for flag in (False, True):
+        torch.manual_seed(0)
+        enc = VertexEncoder(C, D, VertexEncoderConfig(init_hidden=16, sampling_gradient=flag), stride=8)
+        torch.nn.init.normal_(enc.object_init.mlp.last.weight, std=0.1)
+        out = enc(**inputs).object
+        out.square().sum().backward()
+        outs.append(out.detach())
+        grads.append(enc.object_init.mlp.last.weight.grad.clone())
+    torch.testing.assert_close(outs[0], outs[1])
+    assert grads[0].abs().sum() > 0 and not torch.allclose(grads[0], grads[1])
+
+
+def test_object_token_pooling_is_invariant_to_object_point_order():
+    torch.manual_seed(0)
+    enc = VertexEncoder(C, D, VertexEncoderConfig(init_hidden=16), stride=8).eval()
+    scat = SCAT(SCATConfig(heads=4), dim=D).eval()
+    tok = GlobalMotionTokenizer(D, TokenizerConfig()).eval()
+    torch.nn.init.normal_(enc.object_init.mlp.last.weight, std=0.1)  # a non-trivial initialisation
+    inputs = _encoder_inputs()
+
+    def token(points):
+        e = enc(**{**inputs, "obj_points": points})
+        return tok(scat(e.object, e.human), e.joints, torch.randn(2, 6, generator=torch.Generator().manual_seed(0)))
+
+    perm = torch.randperm(inputs["obj_points"].shape[1])
+    torch.testing.assert_close(token(inputs["obj_points"][:, perm]), token(inputs["obj_points"]), atol=1e-5, rtol=1e-5)
+    assert not torch.allclose(token(inputs["obj_points"] * 2), token(inputs["obj_points"]), atol=1e-4)
+
+
+# --------------------------------------------------------------------------- tokenizer
+def test_mlp_g_is_zero_at_initialisation():
+    torch.manual_seed(0)
+    tok = GlobalMotionTokenizer(D, TokenizerConfig())
+    ctx = torch.randn(5, 6)
+    assert torch.equal(tok.mlp_g(ctx), torch.zeros(5, D))
+    assert torch.equal(tok.mlp_g.last.weight, torch.zeros(D, D)) and torch.equal(tok.mlp_g.last.bias, torch.zeros(D))
+    obj, joints = torch.randn(5, 4, D), torch.randn(5, 3, D)
+    expected = tok.mlp_o(obj.mean(1)) + tok.mlp_j(tok.joint_linear(joints).mean(1))
+    torch.testing.assert_close(tok(obj, joints, ctx), expected)
+    assert GlobalMotionTokenizer(D, TokenizerConfig(), use_global_token=False).mlp_g is None
+
+
+def test_global_context_is_resolution_independent():
+    pelvis = torch.tensor([0.1, -0.2, 3.0])
+    box, size = torch.tensor([320.0, 240.0, 200.0]), torch.tensor([640.0, 480.0])
+    ctx = global_context(pelvis, box, size)
+    torch.testing.assert_close(ctx, torch.tensor([0.1, -0.2, 3.0, 0.5, 0.5, 200.0 / 640.0]))
+    torch.testing.assert_close(global_context(pelvis, box * 3, size * 3), ctx)
+
+
+# --------------------------------------------------------------------------- heads
+def test_heads_start_at_the_prior_and_compose_corrections():
+    torch.manual_seed(0)
+    human, obj = HumanHead(D, HeadsConfig()), ObjectHead(D, HeadsConfig())
+    x = torch.randn(2, 3, D)
+    go, bp = roma.random_rotmat((2, 3)), roma.random_rotmat((2, 3, 21))
+    betas, transl = torch.randn(2, 3, 10), torch.randn(2, 3, 3)
+    out = human(x, go, bp, betas, transl)
+    for k, ref in (("global_orient", go), ("body_pose", bp), ("betas", betas), ("transl", transl)):
+        torch.testing.assert_close(out[k], ref)
+    R0, T0 = roma.random_rotmat((2, 3)), torch.randn(2, 3, 3)
+    o = obj(x, R0, T0)
+    torch.testing.assert_close(o["obj_R"], R0)
+    torch.testing.assert_close(o["obj_T"], T0)
+
+    torch.nn.init.normal_(obj.mlp.last.weight, std=0.1)
+    o = obj(x, R0, T0)
+    delta = obj.mlp(x)
+    torch.testing.assert_close(o["obj_R"], R0 @ rot6d_to_matrix(obj.identity_6d + delta[..., :6]))
+    torch.testing.assert_close(o["obj_T"], T0 + delta[..., 6:])
+    torch.testing.assert_close(o["obj_R_6d"], matrix_to_rot6d(o["obj_R"]))
+    assert roma.is_rotation_matrix(o["obj_R"], epsilon=1e-5)
+    with pytest.raises(ValueError, match="num_betas"):
+        human(x, go, bp, torch.randn(2, 3, 16), transl)

@@ -1,0 +1,119 @@
+"""The 3D Vertex Encoder (paper Sec. 3.2; supplementary "3D Vertex Encoder").
+
+Unified projection-based feature sampling: every 3D point of the prior human vertices ``V^H``
+(the ``N_h`` token vertices), the prior body joints ``V^J`` and the initialised object points
+``V^O`` (from :class:`ObjectInitializer`) is projected with the crop intrinsics
+(``p = Pi(K_crop, v)``, identity extrinsics: the camera is the world), the feature map is
+sampled there bilinearly, and the point's ``(x, y, z)`` is appended: ``C + 3`` numbers per point
+(1027 for DINOv3 ViT-L). Separate MLPs for human vertices, joints and object points take them to
+the shared ``D = 512`` space.
+
+Sampling convention (that of :mod:`tho.geometry`): a crop pixel ``(u, v)`` is a continuous
+coordinate whose pixel ``i`` spans ``[i, i + 1)``; feature cell ``j`` of a stride-``s`` map
+covers pixels ``[j s, (j + 1) s)``, so ``u`` lies at feature coordinate ``u / s`` and at the
+normalised ``grid_sample`` coordinate ``(u / s) / w * 2 - 1`` with ``align_corners=False``
+(``u / S * 2 - 1`` when the map tiles the ``S x S`` crop exactly). Points projecting outside the
+crop sample zeros (their coordinates still say where they are).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, NamedTuple, Optional
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from tho.geometry import apply_rigid, project
+from tho.nn import MLP
+
+from .object_init import ObjectInitializer
+
+
+@dataclass
+class VertexEncoderConfig:
+    mlp_layers: int = 2  # of each point MLP (C + 3 -> D) and of the object initialiser
+    init_hidden: int = 512  # hidden width of the object initialiser's MLP
+    # frame of the appended (x, y, z): "camera" = world/camera coordinates, as the paper writes;
+    # "pelvis" = relative to the prior pelvis position (translation removed, no rotation)
+    xyz_frame: Literal["camera", "pelvis"] = "camera"
+    feature_stride: Optional[int] = None  # crop pixels per feature cell; None = the backbone's stride
+    # let gradients flow through the object points' sampling locations (see the module docstring)
+    sampling_gradient: bool = False
+
+
+class EncodedFrame(NamedTuple):
+    human: Optional[torch.Tensor]  # F^H [N, N_h, D]; None when no human tokens are encoded
+    joints: torch.Tensor  # F^J [N, N_j, D]
+    object: torch.Tensor  # F^O [N, N_o, D]
+    init_R: torch.Tensor  # [N, 3, 3] object initialisation, world frame
+    init_T: torch.Tensor  # [N, 3]
+
+
+def sample_features(feats: torch.Tensor, K_crop: torch.Tensor, points: torch.Tensor, stride: int) -> torch.Tensor:
+    """Bilinear samples of ``feats [N, C, h, w]`` at the projections of ``points [N, P, 3]``
+    with ``K_crop [N, 3, 3]`` -> ``[N, P, C]``."""
+    h, w = feats.shape[-2:]
+    uv = project(K_crop, points)  # [N, P, 2] crop pixels
+    size = torch.tensor([w, h], dtype=uv.dtype, device=uv.device)
+    grid = (uv / stride) / size * 2 - 1
+    grid = grid[:, :, None, :].to(feats.dtype)  # [N, P, 1, 2]
+    out = F.grid_sample(feats, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    return out[..., 0].transpose(1, 2)
+
+
+class VertexEncoder(nn.Module):
+    """Point features for one batch of frames; see the module docstring."""
+
+    def __init__(self, feat_dim: int, dim: int, cfg: VertexEncoderConfig, *, stride: int, encode_human: bool = True):
+        """``encode_human=False`` leaves out F^H (a spatial block that never reads it would
+        otherwise leave its MLP without gradient, which DDP rejects)."""
+        super().__init__()
+        self.cfg = cfg
+        self.stride = cfg.feature_stride if cfg.feature_stride is not None else stride
+        if self.stride < 1:
+            raise ValueError(f"model.encoder.feature_stride must be >= 1, got {self.stride}")
+        self.object_init = ObjectInitializer(feat_dim, cfg.init_hidden, cfg.mlp_layers)
+        self.human_mlp = MLP(feat_dim + 3, dim, dim, layers=cfg.mlp_layers) if encode_human else None
+        self.joint_mlp = MLP(feat_dim + 3, dim, dim, layers=cfg.mlp_layers)
+        self.object_mlp = MLP(feat_dim + 3, dim, dim, layers=cfg.mlp_layers)
+
+    def forward(
+        self,
+        feats: torch.Tensor,
+        obj_mask: torch.Tensor,
+        K_crop: torch.Tensor,
+        human_verts: torch.Tensor,
+        joints: torch.Tensor,
+        obj_points: torch.Tensor,
+        R_pelvis: torch.Tensor,
+    ) -> EncodedFrame:
+        """Per frame: ``feats [N, C, h, w]``, ``obj_mask [N, 1, S, S]`` in [0, 1],
+        ``K_crop [N, 3, 3]``, prior ``human_verts [N, N_h, 3]`` and ``joints [N, N_j, 3]``
+        (world; joint 0 = pelvis), centred ``obj_points [N, N_o, 3]``, ``R_pelvis [N, 3, 3]``."""
+        H, W = obj_mask.shape[-2:]
+        h, w = feats.shape[-2:]
+        if (H // self.stride, W // self.stride) != (h, w):
+            raise ValueError(
+                f"a {h} x {w} feature map does not tile the {H} x {W} crop at stride {self.stride}; "
+                "set model.encoder.feature_stride to the stride the features were computed with"
+            )
+        p_pelvis = joints[:, 0]
+        init_R, init_T = self.object_init(feats, obj_mask, R_pelvis, p_pelvis)
+        obj_verts = apply_rigid(obj_points, init_R, init_T)  # V^O [N, N_o, 3], world
+        if self.human_mlp is None:
+            human_verts = human_verts[:, :0]
+        n_h, n_j = human_verts.shape[1], joints.shape[1]
+        points = torch.cat([human_verts, joints, obj_verts], dim=1)  # one sampling pass
+        at = points if self.cfg.sampling_gradient else points.detach()
+        sampled = sample_features(feats, K_crop, at, self.stride)
+        xyz = points - p_pelvis[:, None] if self.cfg.xyz_frame == "pelvis" else points
+        fused = torch.cat([sampled, xyz.to(sampled.dtype)], dim=-1)  # [N, P, C + 3]
+        return EncodedFrame(
+            human=None if self.human_mlp is None else self.human_mlp(fused[:, :n_h]),
+            joints=self.joint_mlp(fused[:, n_h : n_h + n_j]),
+            object=self.object_mlp(fused[:, n_h + n_j :]),
+            init_R=init_R,
+            init_T=init_T,
+        )

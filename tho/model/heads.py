@@ -1,0 +1,97 @@
+"""Parameter regression heads (paper Sec. 3.4, "Parameter Regression").
+
+Lightweight MLPs decode the temporally coherent tokens ``f^token_hat [B, T, D]`` into the world
+(= camera) frame:
+
+- the human head into SMPL parameters: global orientation, 21 body-joint rotations, shape
+  ``beta`` and translation;
+- the object head into the object's rotation and translation.
+
+Both predict a correction, not the quantity itself. The human prior (GVHMR) is already a good
+world-grounded estimate and THO's job is to refine it with interaction cues; likewise the object
+head refines the vertex encoder's initialisation. Rotations compose on the right,
+``R = R_start @ R_delta`` with ``R_delta`` decoded from 6-D as ``identity_6d + output``
+(Gram-Schmidt, :func:`tho.geometry.rot6d_to_matrix`); ``beta`` and translations are additive.
+The last layer of each head is zero-initialised (weight and bias), so the untrained network
+returns exactly the prior and the initialisation, and training starts from a sensible state
+instead of random poses. As with any zero-initialised output layer, only that layer receives
+gradient on the very first step; the rest of the network does from the second step on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+from torch import nn
+
+from tho.geometry import matrix_to_rot6d, rot6d_to_matrix
+from tho.nn import MLP
+
+from .object_init import IDENTITY_6D
+
+NUM_BODY_JOINTS = 21  # SMPL / SMPL-H / SMPL-X body_pose, without the root
+
+
+@dataclass
+class HeadsConfig:
+    hidden: Optional[int] = None  # hidden width; None = the model width
+    layers: int = 2
+    num_betas: int = 10
+
+
+def _compose(R_start: torch.Tensor, delta_6d: torch.Tensor, identity_6d: torch.Tensor) -> torch.Tensor:
+    return R_start @ rot6d_to_matrix(identity_6d + delta_6d)
+
+
+class HumanHead(nn.Module):
+    """Token -> SMPL parameters as a correction of the prior."""
+
+    def __init__(self, dim: int, cfg: HeadsConfig):
+        super().__init__()
+        self.num_betas = cfg.num_betas
+        out = 6 + NUM_BODY_JOINTS * 6 + cfg.num_betas + 3
+        self.mlp = MLP(dim, cfg.hidden or dim, out, layers=cfg.layers, zero_init_last=True)
+        self.register_buffer("identity_6d", torch.tensor(IDENTITY_6D), persistent=False)
+
+    def forward(
+        self,
+        x: torch.Tensor,
+        prior_global_orient: torch.Tensor,
+        prior_body_pose: torch.Tensor,
+        prior_betas: torch.Tensor,
+        prior_transl: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:
+        """``x [B, T, D]``; prior ``[B,T,3,3]``, ``[B,T,21,3,3]``, ``[B,T,nb]``, ``[B,T,3]``."""
+        if prior_betas.shape[-1] != self.num_betas:
+            raise ValueError(
+                f"prior_betas has {prior_betas.shape[-1]} shape coefficients; model.heads.num_betas is {self.num_betas}"
+            )
+        B, T, _ = x.shape
+        d_orient, d_pose, d_betas, d_transl = self.mlp(x).split([6, NUM_BODY_JOINTS * 6, self.num_betas, 3], dim=-1)
+        global_orient = _compose(prior_global_orient, d_orient, self.identity_6d)
+        body_pose = _compose(prior_body_pose, d_pose.reshape(B, T, NUM_BODY_JOINTS, 6), self.identity_6d)
+        return {
+            "global_orient": global_orient,
+            "body_pose": body_pose,
+            "betas": prior_betas + d_betas,
+            "transl": prior_transl + d_transl,
+            "global_orient_6d": matrix_to_rot6d(global_orient),
+            "body_pose_6d": matrix_to_rot6d(body_pose),
+        }
+
+
+class ObjectHead(nn.Module):
+    """Token -> object rotation and translation as a correction of the initialisation."""
+
+    def __init__(self, dim: int, cfg: HeadsConfig):
+        super().__init__()
+        self.mlp = MLP(dim, cfg.hidden or dim, 9, layers=cfg.layers, zero_init_last=True)
+        self.register_buffer("identity_6d", torch.tensor(IDENTITY_6D), persistent=False)
+
+    def forward(self, x: torch.Tensor, init_R: torch.Tensor, init_T: torch.Tensor) -> dict[str, torch.Tensor]:
+        """``x [B, T, D]``, ``init_R [B, T, 3, 3]``, ``init_T [B, T, 3]`` (world)."""
+        d_rot, d_transl = self.mlp(x).split([6, 3], dim=-1)
+        R = _compose(init_R, d_rot, self.identity_6d)
+        return {"obj_R": R, "obj_T": init_T + d_transl, "obj_R_6d": matrix_to_rot6d(R)}

@@ -1,0 +1,281 @@
+"""THONet: the whole THO network, from interaction-centric crops to 4D HOI parameters.
+
+Paper Sec. 3 (Fig. 2): per frame, a frozen backbone gives the feature map ``F^img_t``; the 3D
+Vertex Encoder (Sec. 3.2) turns the prior human vertices and joints and the initialised object
+points into tokens ``F^H, F^J, F^O``; the spatial block (SCAT, Sec. 3.3) refines the object
+tokens into ``f^O``; the global motion tokenizer (Sec. 3.4) fuses them with the global context
+into ``f^token_t``. Over time, the temporal block (TIAT, Sec. 3.4) gives ``f^token_hat_t``, and
+the heads decode SMPL parameters and the object pose as corrections of the prior and of the
+initialisation (:mod:`.heads`).
+
+The backbone, spatial and temporal blocks are plugins (``model.backbone``, ``model.spatial``,
+``model.temporal`` of a recipe); the rest is configured by :class:`THONetConfig`.
+
+Per-frame work (backbone, encoder, spatial block, tokenizer) runs on the real frames only, in
+chunks of ``backbone_chunk`` frames, so a whole test sequence never holds more than one chunk of
+feature maps; the temporal block then sees the whole sequence at once. A batch may carry
+precomputed feature maps (``features [B, T, C, h, w]``, a feature cache): the backbone is then
+skipped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Optional
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torch import nn
+
+from tho import registry
+from tho.registry import ConfigError, make_config
+
+from .encoder import VertexEncoder, VertexEncoderConfig
+from .heads import NUM_BODY_JOINTS, HeadsConfig, HumanHead, ObjectHead
+from .token_sampling import human_token_indices
+from .tokenizer import GlobalMotionTokenizer, TokenizerConfig, global_context
+
+
+@dataclass
+class THONetConfig:
+    dim: int = 512  # the shared latent width (supplementary)
+    n_human_tokens: int = 431  # N_h prior vertices, FPS on the neutral template (token_sampling)
+    n_joint_tokens: int = 22  # V^J: the body joints (pelvis + the 21 of body_pose)
+    use_global_token: bool = True  # f^g in the tokenizer; False = the "w/o f^g" ablation
+    backbone_chunk: int = 64  # frames per pass of the per-frame stage (backbone .. tokenizer)
+    encoder: VertexEncoderConfig = field(default_factory=VertexEncoderConfig)
+    tokenizer: TokenizerConfig = field(default_factory=TokenizerConfig)
+    heads: HeadsConfig = field(default_factory=HeadsConfig)
+    backbone: dict[str, Any] = field(default_factory=lambda: {"name": "dinov3"})
+    spatial: dict[str, Any] = field(default_factory=lambda: {"name": "scat"})
+    temporal: dict[str, Any] = field(default_factory=lambda: {"name": "rope_local"})
+
+
+PLUGIN_NODES = (("backbone", "backbone"), ("spatial", "spatial"), ("temporal", "temporal"))
+
+
+def validate_model_config(node: Mapping[str, Any], path: str = "model") -> THONetConfig:
+    """Check a recipe's ``model:`` node (core keys and the three plugin nodes) -> config."""
+    if isinstance(node, DictConfig):
+        node = OmegaConf.to_container(node, resolve=True)
+    cfg = make_config(THONetConfig, node or {}, path)
+    for key, kind in PLUGIN_NODES:
+        registry.validate(kind, getattr(cfg, key), f"{path}.{key}")
+    for key in ("dim", "n_human_tokens", "n_joint_tokens", "backbone_chunk"):
+        if getattr(cfg, key) < 1:
+            raise ConfigError(f"{path}.{key} must be >= 1, got {getattr(cfg, key)}")
+    return cfg
+
+
+def build_thonet(cfg_node: Mapping[str, Any], *, body_model: nn.Module, path: str = "model") -> "THONet":
+    """Validate the ``model:`` recipe node and build THONet with its plugins."""
+    cfg = validate_model_config(cfg_node, path)
+    backbone = registry.build("backbone", cfg.backbone, path=f"{path}.backbone")
+    spatial = registry.build("spatial", cfg.spatial, path=f"{path}.spatial", dim=cfg.dim)
+    temporal = registry.build("temporal", cfg.temporal, path=f"{path}.temporal", dim=cfg.dim)
+    return THONet(cfg, backbone=backbone, spatial=spatial, temporal=temporal, body_model=body_model)
+
+
+def _get(batch: Mapping[str, Any], key: str, what: str) -> Any:
+    if key not in batch:
+        raise KeyError(f"THONet: the batch has no {key!r} ({what}); see docs/ARCHITECTURE.md, 'Batch'")
+    return batch[key]
+
+
+class THONet(nn.Module):
+    """``forward(batch, prior=None) -> dict`` of predictions; see docs/ARCHITECTURE.md.
+
+    ``body_model`` (a ``tho.body_model.BodyModel``) gives the prior geometry and the neutral
+    template for the human-token choice. It is held by reference, not as a submodule, so its
+    (licensed) arrays stay out of THONet's state dict; its owner moves it to the device.
+    """
+
+    human_token_indices: torch.Tensor
+
+    def __init__(
+        self, cfg: THONetConfig, *, backbone: nn.Module, spatial: nn.Module, temporal: nn.Module, body_model: nn.Module
+    ):
+        super().__init__()
+        self.cfg = cfg
+        self.__dict__["body_model"] = body_model  # not registered: see the class docstring
+        self.backbone = backbone
+        self.encoder = VertexEncoder(
+            backbone.out_channels,
+            cfg.dim,
+            cfg.encoder,
+            stride=backbone.stride,
+            encode_human=getattr(spatial, "uses_human_tokens", True),
+        )
+        self.spatial = spatial
+        self.tokenizer = GlobalMotionTokenizer(cfg.dim, cfg.tokenizer, use_global_token=cfg.use_global_token)
+        self.temporal = temporal
+        self.human_head = HumanHead(cfg.dim, cfg.heads)
+        self.object_head = ObjectHead(cfg.dim, cfg.heads)
+        template = body_model.v_template("neutral")
+        if cfg.n_human_tokens > template.shape[0]:
+            raise ConfigError(
+                f"model.n_human_tokens={cfg.n_human_tokens} exceeds the body model's {template.shape[0]} vertices"
+            )
+        # persistent: a checkpoint records which vertices its network was trained on
+        self.register_buffer("human_token_indices", human_token_indices(template, cfg.n_human_tokens).cpu())
+
+    # ------------------------------------------------------------------ prior
+    def prior_geometry(self, batch: Mapping[str, Any]) -> dict[str, torch.Tensor]:
+        """Prior mesh ``vertices [B, T, V, 3]`` and ``joints [B, T, J, 3]`` (world) from the
+        batch's prior parameters; a prior that ships its own mesh (``prior_vertices``, e.g.
+        GVHMR's SMPL-X mapped to SMPL) keeps it, with the joints from the body model."""
+        with torch.no_grad():
+            out = self.body_model(
+                _get(batch, "prior_global_orient", "[B, T, 3, 3] prior root rotation"),
+                _get(batch, "prior_body_pose", "[B, T, 21, 3, 3] prior body pose"),
+                _get(batch, "prior_betas", "[B, T, 10] prior shape"),
+                _get(batch, "prior_transl", "[B, T, 3] prior translation"),
+                _get(batch, "gender", "long [B], index into GENDERS"),
+            )
+        vertices = batch.get("prior_vertices")
+        return {"vertices": out.vertices if vertices is None else vertices, "joints": out.joints}
+
+    # ------------------------------------------------------------------ per-frame stage
+    def _frame_features(self, batch: Mapping[str, Any], crops: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
+        """Feature maps ``[n, C, h, w]`` of the flat frame indices ``frames [n]``."""
+        if "features" in batch:
+            feats = batch["features"]
+            feats = feats.reshape(-1, *feats.shape[2:])[frames].float()
+            if feats.shape[1] != self.backbone.out_channels:
+                raise ValueError(
+                    f"batch['features'] has {feats.shape[1]} channels; the backbone "
+                    f"({type(self.backbone).__name__}) gives {self.backbone.out_channels}"
+                )
+            return feats
+        rgb = crops[frames, :3].float() / 255.0
+        frozen = getattr(self.backbone, "frozen", False)
+        with torch.no_grad() if frozen else contextlib.nullcontext():
+            return self.backbone(rgb)
+
+    def forward(
+        self,
+        batch: Mapping[str, Any],
+        prior: Optional[Mapping[str, torch.Tensor]] = None,
+        *,
+        return_attention: bool = False,
+    ) -> dict[str, torch.Tensor]:
+        """Predictions for a batch of ``B`` clips of ``T`` frames (keys of docs/ARCHITECTURE.md,
+        "THONet outputs"). ``prior`` = ``{"vertices", "joints"}`` (and optionally the prior
+        parameters without the ``prior_`` prefix); computed by :meth:`prior_geometry` when
+        None. ``return_attention`` adds ``hi_attention [B, T, N_o, N_h]`` (SCAT's HI weights,
+        mean over heads; zeros on padded frames) when the spatial block has them.
+        """
+        crops = _get(batch, "crops", "uint8 [B, T, 5, S, S] RGB + human mask + object mask")
+        B, T = crops.shape[:2]
+        mask = batch.get("mask")
+        mask = torch.ones(B, T, dtype=torch.bool, device=crops.device) if mask is None else mask.bool()
+        if not mask.any():
+            raise ValueError("THONet: the batch has no real frame (mask is all False)")
+        prior = dict(prior) if prior is not None else self.prior_geometry(batch)
+        params = {
+            k: prior[k] if k in prior else _get(batch, f"prior_{k}", "human prior parameter")
+            for k in ("global_orient", "body_pose", "betas", "transl")
+        }
+        tokens, init_R, init_T, attention = self._frame_tokens(batch, prior, params, mask, return_attention)
+
+        f_hat = self.temporal(tokens, mask)  # [B, T, D]
+        human = self.human_head(f_hat, params["global_orient"], params["body_pose"], params["betas"], params["transl"])
+        obj = self.object_head(f_hat, init_R, init_T)
+        out = {f"pred_{k}": v for k, v in {**human, **obj}.items()}
+        out["init_obj_R"], out["init_obj_T"] = init_R, init_T
+        if attention is not None:
+            out["hi_attention"] = attention
+        return out
+
+    def _frame_tokens(
+        self, batch: Mapping[str, Any], prior: Mapping[str, torch.Tensor], params: Mapping[str, torch.Tensor],
+        mask: torch.Tensor, return_attention: bool,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, Optional[torch.Tensor]]:
+        """The per-frame stage over the real frames, chunked -> ``f^token [B, T, D]``, the object
+        initialisation ``[B, T, 3, 3]``, ``[B, T, 3]`` and the HI weights (or None)."""
+        crops = batch["crops"]
+        B, T = crops.shape[:2]
+        vertices, joints = prior["vertices"], prior["joints"]
+        idx = self.human_token_indices.to(crops.device)
+        if vertices.shape[2] <= int(idx.max()):
+            raise ValueError(
+                f"the prior mesh has {vertices.shape[2]} vertices but the human tokens index the body "
+                f"model's template ({int(idx.max()) + 1}+ vertices); map the prior mesh to that topology"
+            )
+        n_j = self.cfg.n_joint_tokens
+        if joints.shape[2] < n_j:
+            raise ValueError(f"the prior has {joints.shape[2]} joints; model.n_joint_tokens is {n_j}")
+        if params["body_pose"].shape[2] != NUM_BODY_JOINTS:
+            shape = tuple(params["body_pose"].shape)
+            raise ValueError(f"prior_body_pose must be [B, T, {NUM_BODY_JOINTS}, 3, 3], got {shape}")
+
+        def flat(x: torch.Tensor) -> torch.Tensor:  # [B, T, ...] -> [B * T, ...]
+            return x.reshape(B * T, *x.shape[2:])
+
+        crops_f = flat(crops)
+        K_f = flat(_get(batch, "K_crop", "[B, T, 3, 3] crop intrinsics"))
+        verts_f = flat(vertices[:, :, idx])
+        joints_f = flat(joints[:, :, :n_j])
+        R_pelvis_f = flat(params["global_orient"])
+        obj_points = _get(batch, "obj_points", "[B, N_o, 3] object token points on the centred template")
+        ctx_f = None
+        if self.cfg.use_global_token:
+            image_size = _get(batch, "image_size", "[B, 2] (W, H) of the full image")
+            box = _get(batch, "box", "[B, T, 3] (cx, cy, side) in full-image pixels")
+            ctx_f = flat(global_context(joints[:, :, 0], box, image_size[:, None].expand(B, T, 2)))
+
+        real = mask.reshape(-1).nonzero().squeeze(1)  # flat indices of the real frames
+        record = return_attention and hasattr(self.spatial, "record_attention")
+        tokens, init_R, init_T, attention = [], [], [], []
+        if record:
+            self.spatial.record_attention = True
+        try:
+            for frames in real.split(self.cfg.backbone_chunk):
+                feats = self._frame_features(batch, crops_f, frames)
+                enc = self.encoder(
+                    feats,
+                    crops_f[frames, 4:5].float() / 255.0,
+                    K_f[frames],
+                    verts_f[frames],
+                    joints_f[frames],
+                    obj_points[frames // T],
+                    R_pelvis_f[frames],
+                )
+                f_obj = self.spatial(enc.object, enc.human)
+                tokens.append(self.tokenizer(f_obj, enc.joints, None if ctx_f is None else ctx_f[frames]))
+                init_R.append(enc.init_R)
+                init_T.append(enc.init_T)
+                if record and self.spatial.last_attention is not None:
+                    attention.append(self.spatial.last_attention)
+        finally:
+            if record:
+                self.spatial.record_attention = False
+
+        def scatter(parts: list[torch.Tensor], fill: torch.Tensor) -> torch.Tensor:
+            # padded frames keep ``fill`` (zero tokens, identity / zero initialisation)
+            src = torch.cat(parts)
+            full = fill.to(src.dtype).expand(B * T, *src.shape[1:]).index_copy(0, real, src)
+            return full.view(B, T, *src.shape[1:])
+
+        zero = torch.zeros((), device=crops.device)
+        att = scatter(attention, zero) if attention else None
+        eye = torch.eye(3, device=crops.device)
+        return scatter(tokens, zero), scatter(init_R, eye), scatter(init_T, zero), att
+
+    # ------------------------------------------------------------------ introspection
+    def parameter_count(self) -> dict[str, int]:
+        """Parameters per component, the totals with and without the backbone, and the trainable ones."""
+        parts = {
+            "backbone": self.backbone,
+            "vertex_encoder": self.encoder,
+            "spatial": self.spatial,
+            "tokenizer": self.tokenizer,
+            "temporal": self.temporal,
+            "heads": nn.ModuleList([self.human_head, self.object_head]),
+        }
+        counts = {name: sum(p.numel() for p in m.parameters()) for name, m in parts.items()}
+        counts["total"] = sum(counts.values())
+        counts["total_without_backbone"] = counts["total"] - counts["backbone"]
+        counts["trainable"] = sum(p.numel() for p in self.parameters() if p.requires_grad)
+        return counts

@@ -1,0 +1,58 @@
+"""Global motion tokenisation (paper Sec. 3.4; supplementary "Global Motion Tokenization").
+
+One token per frame from the spatially refined object tokens ``f^O``, the joint features
+``F^J`` and a global context ``f^g``::
+
+    f_token = MLP_O(AvgPool(f^O)) + MLP_J(AvgPool(Linear(F^J))) + MLP_G(f^g)
+
+``f^g`` restores what the interaction-centric crop removed (GLMD): the prior's 3D pelvis
+(world, metres) and the crop box ``(cx, cy, side)``. The box is divided by the image size --
+``(cx / W, cy / H, side / max(W, H))`` -- so the same framing gives the same numbers at any
+video resolution. The last linear layer of ``MLP_G`` is zero-initialised (weight and bias): the
+network first learns the local interaction and brings in the absolute trajectory gradually.
+``use_global_token = False`` drops the term (the "w/o f^g" ablation, Table 3).
+
+Average pooling over tokens makes the token invariant to the order of the object points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+from torch import nn
+
+from tho.nn import MLP
+
+
+@dataclass
+class TokenizerConfig:
+    mlp_layers: int = 2  # of MLP_O, MLP_J and MLP_G
+
+
+def global_context(pelvis: torch.Tensor, box: torch.Tensor, image_size: torch.Tensor) -> torch.Tensor:
+    """``f^g [..., 6]`` from ``pelvis [..., 3]`` (world), ``box [..., 3]`` (cx, cy, side in
+    full-image pixels) and ``image_size [..., 2]`` (W, H)."""
+    W, H = image_size[..., 0:1], image_size[..., 1:2]
+    scale = torch.cat([W, H, torch.maximum(W, H)], dim=-1)
+    return torch.cat([pelvis, box / scale], dim=-1)
+
+
+class GlobalMotionTokenizer(nn.Module):
+    """``(f^O [N, N_o, D], F^J [N, N_j, D], f^g [N, 6] | None) -> f_token [N, D]``."""
+
+    def __init__(self, dim: int, cfg: TokenizerConfig, *, use_global_token: bool = True):
+        super().__init__()
+        self.joint_linear = nn.Linear(dim, dim)  # F^J -> f^J
+        self.mlp_o = MLP(dim, dim, dim, layers=cfg.mlp_layers)
+        self.mlp_j = MLP(dim, dim, dim, layers=cfg.mlp_layers)
+        self.mlp_g = MLP(6, dim, dim, layers=cfg.mlp_layers, zero_init_last=True) if use_global_token else None
+
+    def forward(self, obj: torch.Tensor, joints: torch.Tensor, context: Optional[torch.Tensor] = None) -> torch.Tensor:
+        token = self.mlp_o(obj.mean(dim=1)) + self.mlp_j(self.joint_linear(joints).mean(dim=1))
+        if self.mlp_g is not None:
+            if context is None:
+                raise ValueError("the global motion tokenizer uses f^g (use_global_token=True) but got none")
+            token = token + self.mlp_g(context)
+        return token

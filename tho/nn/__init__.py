@@ -1,0 +1,9 @@
+"""Shared layers of THO's networks: MLP/FFN, rotary embedding, (local) multi-head attention."""
+
+from .attention import MultiHeadAttention
+from .banded import local_attention
+from .mlp import MLP
+from .rope import RotaryEmbedding, apply_rotary
+from .transformer import TransformerLayer
+
+__all__ = ["MLP", "MultiHeadAttention", "RotaryEmbedding", "TransformerLayer", "apply_rotary", "local_attention"]
