@@ -1,0 +1,182 @@
+"""Evaluation outputs of ``tho test``: results.json, per_sequence.csv, per_category.csv, table.md.
+
+:func:`format_table` lays the metrics out like Table 1 of the paper (one row per method or run;
+columns CD_h, CD_o, CD_c, V2V in cm and Acc_h, Acc_o in cm/frame^2; two decimals; the best value
+of each column in bold when several rows are compared). :func:`write_results` checks everything
+first and then writes all four files through a temporary folder and ``os.replace``, so a failed
+evaluation writes nothing and never leaves half a result set beside an earlier one.
+
+Undefined values (e.g. Acc of a sequence shorter than 3 frames) may be given as None or NaN; they
+are written as JSON null, an empty CSV cell and "-" in the table. Infinite values are an error.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from .metrics import METRIC_KEYS
+
+COLUMNS: dict[str, str] = {
+    "cd_h": "CD_h",
+    "cd_o": "CD_o",
+    "cd_c": "CD_c",
+    "v2v": "V2V",
+    "acc_h": "Acc_h",
+    "acc_o": "Acc_o",
+}
+UNITS: dict[str, str] = {k: "cm/frame^2" if k.startswith("acc") else "cm" for k in METRIC_KEYS}
+FILES = ("results.json", "per_sequence.csv", "per_category.csv", "table.md")
+
+
+def _value(x: Any, where: str) -> float | None:
+    if x is None:
+        return None
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} must be a number or None, got {x!r}") from None
+    if math.isnan(v):
+        return None
+    if math.isinf(v):
+        raise ValueError(f"{where} is infinite; refusing to write results")
+    return v
+
+
+def _metrics(values: Mapping[str, Any], where: str) -> dict[str, float | None]:
+    missing = [k for k in METRIC_KEYS if k not in values]
+    if missing:
+        raise ValueError(f"{where} lacks metric {missing[0]!r} (expected {', '.join(METRIC_KEYS)})")
+    return {k: _value(values[k], f"{where}[{k!r}]") for k in METRIC_KEYS}
+
+
+def _rows(rows: Sequence[Mapping[str, Any]], ident: tuple[str, ...], what: str) -> list[dict[str, Any]]:
+    out = []
+    for i, row in enumerate(rows):
+        where = f"{what} row {i}"
+        missing = [k for k in ident if k not in row]
+        if missing:
+            raise ValueError(f"{where} lacks {missing[0]!r} (expected {', '.join(ident)} and the metrics)")
+        out.append({k: row[k] for k in ident} | _metrics(row, f"{where} ({row[ident[0]]})"))
+    return out
+
+
+def _cell(v: float | None, decimals: int, bold: bool = False) -> str:
+    if v is None:
+        return "-"
+    text = f"{v:.{decimals}f}"
+    return f"**{text}**" if bold else text
+
+
+def format_table(
+    rows: Mapping[str, Mapping[str, Any]], *, title: str | None = None, decimals: int = 2
+) -> str:
+    """Markdown table laid out like the paper's Table 1.
+
+    ``rows`` maps a method / run label to its metrics (keys ``cd_h ... acc_o``), in display order.
+    Lower is better for every column; with several rows the best of each column is bold.
+    """
+    table = {label: _metrics(values, f"table row {label!r}") for label, values in rows.items()}
+    best = {}
+    if len(table) > 1:
+        for k in METRIC_KEYS:
+            present = [v[k] for v in table.values() if v[k] is not None]
+            best[k] = round(min(present), decimals) if present else None
+    head = "| Method | " + " | ".join(f"{COLUMNS[k]} ↓" for k in METRIC_KEYS) + " |"
+    rule = "|:--|" + "--:|" * len(METRIC_KEYS)
+    lines = [title, ""] if title else []
+    lines += [head, rule]
+    for label, values in table.items():
+        cells = [
+            _cell(values[k], decimals, values[k] is not None and round(values[k], decimals) == best.get(k))
+            for k in METRIC_KEYS
+        ]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _csv(rows: list[dict[str, Any]], ident: tuple[str, ...]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow([*ident, *METRIC_KEYS])
+    for row in rows:
+        writer.writerow([row[k] for k in ident] + ["" if row[k] is None else repr(row[k]) for k in METRIC_KEYS])
+    return buf.getvalue()
+
+
+def write_results(
+    out_dir: str | os.PathLike,
+    summary: Mapping[str, Any],
+    per_sequence: Sequence[Mapping[str, Any]],
+    per_category: Sequence[Mapping[str, Any]],
+    meta: Mapping[str, Any] | None = None,
+) -> str:
+    """Write results.json, per_sequence.csv, per_category.csv and table.md; return the table.
+
+    Args:
+        out_dir: folder to write into (created if needed; the four files are replaced).
+        summary: test-set metrics ``{cd_h, ..., acc_o}`` (frame-weighted, cm and cm/frame^2).
+        per_sequence: rows with ``sequence``, ``category``, ``frames`` and the metrics.
+        per_category: rows with ``category``, ``sequences``, ``frames`` and the metrics.
+        meta: JSON-serialisable facts about the run (``method`` labels the table row; ``dataset``,
+            ``protocol``, ``ckpt`` ... are recorded and shown in the caption).
+    """
+    meta = dict(meta or {})
+    clean_summary = _metrics(summary, "summary")
+    seq_rows = _rows(per_sequence, ("sequence", "category", "frames"), "per_sequence")
+    cat_rows = _rows(per_category, ("category", "sequences", "frames"), "per_category")
+    if not seq_rows:
+        raise ValueError("no sequences were evaluated; refusing to write empty results")
+    frames = sum(int(r["frames"]) for r in seq_rows)
+    caption = ", ".join(
+        part
+        for part in (
+            f"**{meta['dataset']}**" if meta.get("dataset") else "",
+            f"{meta['protocol']} alignment" if meta.get("protocol") else "",
+            f"{len(seq_rows)} sequences, {frames} frames (frame-weighted)",
+            "CD and V2V in cm, Acc in cm/frame^2",
+        )
+        if part
+    )
+    table = format_table({str(meta.get("method", "THO")): clean_summary}, title=caption)
+    try:
+        results = json.dumps(
+            {
+                "summary": clean_summary,
+                "units": UNITS,
+                "sequences": len(seq_rows),
+                "frames": frames,
+                "meta": meta,
+                "per_category": cat_rows,
+                "per_sequence": seq_rows,
+            },
+            indent=2,
+            allow_nan=False,
+        )
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"results are not JSON-serialisable ({exc}); check meta") from exc
+    contents = {
+        "results.json": results + "\n",
+        "per_sequence.csv": _csv(seq_rows, ("sequence", "category", "frames")),
+        "per_category.csv": _csv(cat_rows, ("category", "sequences", "frames")),
+        "table.md": table,
+    }
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".results-", dir=out))
+    try:
+        for name, text in contents.items():
+            (tmp / name).write_text(text, encoding="utf-8")
+        for name in FILES:
+            os.replace(tmp / name, out / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return table
