@@ -1,1 +1,3 @@
-"""Built-in body_models plugins (importing this package registers them)."""
+"""Built-in body models: ``smpl``, ``smplh`` (BEHAVE) and ``smplx`` (InterCap, GVHMR); importing registers them."""
+
+from . import smpl, smplh, smplx  # noqa: F401

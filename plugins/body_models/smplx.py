@@ -1,0 +1,28 @@
+"""SMPL-X (Pavlakos et al. 2019): 55 joints, 10475 vertices.
+
+InterCap's fits and GVHMR's outputs are SMPL-X (FORMATS.md). Model files:
+https://smpl-x.is.tue.mpg.de; layouts under ``model_dir``: ``smplx/SMPLX_{NEUTRAL,MALE,FEMALE}
+.npz|pkl`` (smplx library) or ``smplx/<gender>/model.npz``. THO drives the 21 body joints and
+the 30 finger joints with full rotations (InterCap's hand PCA is decoded by its datamodule); jaw,
+eyes and expression stay at zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tho.body_model import BodyModel, BodyModelConfig, load_gendered
+from tho.registry import register
+
+
+@dataclass
+class SMPLXConfig(BodyModelConfig):
+    """SMPL-X model files from https://smpl-x.is.tue.mpg.de."""
+
+
+@register("body_model", "smplx", config=SMPLXConfig)
+class SMPLX(BodyModel):
+    """SMPL-X body: root, 21 body joints, jaw and two eyes (at rest), then 15 + 15 finger joints."""
+
+    def __init__(self, cfg: SMPLXConfig):
+        super().__init__(load_gendered(cfg.model_dir, "smplx", cfg.genders), model_type="smplx", num_betas=cfg.num_betas)
