@@ -51,12 +51,15 @@ def test_farthest_point_sampling_is_deterministic_and_farthest():
 
 # --------------------------------------------------------------------------- vertex encoder
 def test_bilinear_sampling_uses_pixel_centres():
-    """A point projecting to the centre of feature cell (i, j) samples exactly that cell."""
+    """A point projecting to the centre of feature cell (i, j) samples exactly that cell.
+
+    OpenCV pixel convention: cell j covers pixels j*s .. (j+1)*s - 1, centred at (j + 0.5) s - 0.5.
+    """
     stride, h, w = 8, 4, 6
     feats = torch.randn(1, C, h, w)
     K = _K(50.0, 20.0)
-    centre = _point_at(K, (2 + 0.5) * stride, (1 + 0.5) * stride, 3.0)  # cell (row 1, col 2)
-    between = _point_at(K, 3 * stride, 1.5 * stride, 2.0)  # halfway between columns 2 and 3
+    centre = _point_at(K, (2 + 0.5) * stride - 0.5, (1 + 0.5) * stride - 0.5, 3.0)  # cell (row 1, col 2)
+    between = _point_at(K, 3 * stride - 0.5, 1.5 * stride - 0.5, 2.0)  # halfway between columns 2 and 3
     outside = _point_at(K, -40.0, 10.0, 2.0)
     out = sample_features(feats, K[None], torch.stack([centre, between, outside])[None], stride)[0]
     torch.testing.assert_close(out[0], feats[0, :, 1, 2])

@@ -1,5 +1,7 @@
 """Camera and rotation conventions of THO, written once.
 
+- Pixels follow OpenCV: pixel ``(i, j)`` is centred at the integer coordinate ``(u, v) = (i, j)``
+  (the convention of calibrated intrinsics, ``cv2.warpAffine`` and the rasteriser).
 - Units are metres. Cameras are OpenCV pinhole (x right, y down, z forward); THO's world frame is
   the static camera's frame, so extrinsics are the identity (paper Sec. 3.2).
 - Object pose: ``V_world = V_template @ R.T + T`` with the template centred at its vertex mean.
@@ -82,11 +84,8 @@ def interaction_box(
     if xs.size == 0:
         half = min_side / 2
     else:
-        # pixel centres at +0.5; the box must contain whole pixels
-        half = max(
-            np.abs(xs + 0.5 - cx).max() + 0.5,
-            np.abs(ys + 0.5 - cy).max() + 0.5,
-        )
+        # OpenCV convention: pixel i is centred at i and spans [i - 0.5, i + 0.5); cover whole pixels
+        half = max(np.abs(xs - cx).max() + 0.5, np.abs(ys - cy).max() + 0.5)
     side = max(2.0 * half * margin, min_side)
     return np.array([cx, cy, side], dtype=np.float32)
 

@@ -1,1 +1,3 @@
-"""Built-in datamodules plugins (importing this package registers them)."""
+"""Built-in datamodules: ``behave``, ``intercap`` and ``synthetic`` (read by the ``behave`` reader)."""
+
+from . import behave, intercap, synthetic  # noqa: F401

@@ -1,1 +1,3 @@
-"""Built-in human_priors plugins (importing this package registers them)."""
+"""Built-in human priors (paper Sec. 3.1): ``gvhmr`` (GVHMR results) and ``oracle`` (noisy ground truth)."""
+
+from . import gvhmr, oracle  # noqa: F401

@@ -8,11 +8,11 @@ sampled there bilinearly, and the point's ``(x, y, z)`` is appended: ``C + 3`` n
 (1027 for DINOv3 ViT-L). Separate MLPs for human vertices, joints and object points take them to
 the shared ``D = 512`` space.
 
-Sampling convention (that of :mod:`tho.geometry`): a crop pixel ``(u, v)`` is a continuous
-coordinate whose pixel ``i`` spans ``[i, i + 1)``; feature cell ``j`` of a stride-``s`` map
-covers pixels ``[j s, (j + 1) s)``, so ``u`` lies at feature coordinate ``u / s`` and at the
-normalised ``grid_sample`` coordinate ``(u / s) / w * 2 - 1`` with ``align_corners=False``
-(``u / S * 2 - 1`` when the map tiles the ``S x S`` crop exactly). Points projecting outside the
+Sampling convention (OpenCV's, that of :mod:`tho.geometry`): pixel ``i`` has its centre at the
+integer coordinate ``u = i`` and spans ``[i - 0.5, i + 0.5)``; feature cell ``j`` of a stride-``s``
+map covers pixels ``j s .. (j + 1) s - 1``, i.e. ``[j s - 0.5, (j + 1) s - 0.5)``, so ``u`` lies at
+the normalised ``grid_sample`` coordinate ``((u + 0.5) / s) / w * 2 - 1`` with
+``align_corners=False``. Points projecting outside the
 crop sample zeros (their coordinates still say where they are).
 """
 
@@ -57,7 +57,7 @@ def sample_features(feats: torch.Tensor, K_crop: torch.Tensor, points: torch.Ten
     h, w = feats.shape[-2:]
     uv = project(K_crop, points)  # [N, P, 2] crop pixels
     size = torch.tensor([w, h], dtype=uv.dtype, device=uv.device)
-    grid = (uv / stride) / size * 2 - 1
+    grid = ((uv + 0.5) / stride) / size * 2 - 1
     grid = grid[:, :, None, :].to(feats.dtype)  # [N, P, 1, 2]
     out = F.grid_sample(feats, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
     return out[..., 0].transpose(1, 2)

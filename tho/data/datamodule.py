@@ -1,0 +1,238 @@
+"""THODataModule: what every dataset's LightningDataModule shares.
+
+A dataset plugin subclasses :class:`THODataModule`, extends :class:`tho.data.DataConfig` with
+its own options and implements :meth:`THODataModule.read_split` (its reader: on-disk layout ->
+:class:`tho.data.SequenceRecord` s). Everything else is here:
+
+- the CPU body model, built from the recipe's top-level ``body_model`` node (the wiring
+  ``body_model_cfg``) and the human prior, built from ``data.human_prior`` with that body model;
+- object categories, looked up by name in the ``object`` registry (a category a third-party
+  package or a recipe import registers works the same), with ``data.objects.<name>`` overrides;
+- loaders: training draws random clips (:class:`tho.data.RandomClipSampler`, sharded over DDP
+  ranks itself, since THO's trainer turns Lightning's distributed sampler off); validation and
+  testing yield one whole sequence per batch, sharded by ``tho.data.sharding.SequenceShardSampler``
+  under DDP so that no sequence is evaluated twice;
+- with ``data.feature_cache.enabled``, the items carry the frozen backbone's cached features
+  (:mod:`tho.data.feature_cache`), opened at ``setup`` for the backbone of the Trainer's model.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, Literal, Optional
+
+import lightning as L
+import numpy as np
+import torch
+
+from tho import registry
+
+from .config import DataConfig
+from .dataset import ClipDataset
+from .feature_cache import FeatureStore, collate_with_features, open_feature_cache
+from .objects import ObjectCategory, ObjectTemplate
+from .record import SequenceRecord
+from .resume import SkippableBatchSampler
+from .sampler import RandomClipSampler
+
+Split = Literal["train", "test"]
+
+
+def _plain(node: Any) -> Any:
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(node, DictConfig):
+            return OmegaConf.to_container(node, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return node
+
+
+def _init_worker(worker_id: int) -> None:
+    # one decoding thread per worker: the workers already use the cores
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
+def _evenly(items: list, k: int) -> list:
+    """``k`` items spread evenly over ``items`` (all of them when ``k`` is 0 or too large)."""
+    if k <= 0 or k >= len(items):
+        return list(items)
+    return [items[i] for i in np.linspace(0, len(items) - 1, k).round().astype(int)]
+
+
+def _head(records: list[SequenceRecord], max_frames: int) -> list[SequenceRecord]:
+    if max_frames <= 0:
+        return records
+    return [r if len(r) <= max_frames else r.take(np.arange(max_frames)) for r in records]
+
+
+class THODataModule(L.LightningDataModule):
+    """Base datamodule; ``cfg`` is the plugin's config (a :class:`DataConfig` subclass)."""
+
+    def __init__(self, cfg: DataConfig, *, body_model_cfg: Any, seed: int = 0):
+        super().__init__()
+        self.cfg = cfg
+        self.body_model_cfg = _plain(body_model_cfg)
+        self.seed = seed
+        self._records: dict[str, list[SequenceRecord]] = {}
+        self._datasets: dict[str, ClipDataset] = {}
+        self._categories: dict[str, ObjectCategory] = {}
+        self._features: Optional[FeatureStore] = None
+        # fail at construction, not in a worker, on a mistyped prior node
+        registry.validate("human_prior", cfg.human_prior, "data.human_prior")
+
+    # ------------------------------------------------------------------ for subclasses
+    def read_split(self, split: Split) -> list[SequenceRecord]:
+        """The dataset's sequences of ``split``, each a :class:`SequenceRecord` (subclasses implement)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement read_split(split)")
+
+    # ------------------------------------------------------------------ shared parts
+    @functools.cached_property
+    def body_model(self) -> torch.nn.Module:
+        """The CPU body model (used for the prior's pelvis and for camera changes of GT)."""
+        return registry.build("body_model", self.body_model_cfg, path="body_model").eval()
+
+    @functools.cached_property
+    def human_prior(self):
+        return registry.build("human_prior", self.cfg.human_prior, path="data.human_prior", body_model=self.body_model)
+
+    def category(self, name: str) -> ObjectCategory:
+        """The :class:`ObjectCategory` registered as ``name``, with ``data.objects.<name>`` overrides."""
+        if name not in self._categories:
+            overrides = dict(_plain(self.cfg.objects).get(name, {}))
+            self._categories[name] = registry.build("object", {"name": name, **overrides}, path=f"data.objects.{name}")
+        return self._categories[name]
+
+    def object_template(self, category: str) -> ObjectTemplate:
+        """The centred template (and N_o token points) of ``category`` in this dataset."""
+        return self.category(category).template(self.template_root, self.cfg.object_tokens)
+
+    @property
+    def template_root(self) -> str:
+        """Where template paths are relative to (the dataset root)."""
+        return self.cfg.root
+
+    def records(self, split: Split) -> list[SequenceRecord]:
+        if split not in self._records:
+            self._records[split] = self.read_split(split)
+        return self._records[split]
+
+    def test_sequences(self) -> list[str]:
+        """Test sequence names in evaluation order."""
+        return [r.name for r in self._eval_records("test")]
+
+    def _eval_records(self, stage: Literal["val", "test"]) -> list[SequenceRecord]:
+        records = sorted(self.records("test"), key=lambda r: r.name)
+        if stage == "val":
+            return _head(_evenly(records, self.cfg.val_sequences), self.cfg.val_max_frames)
+        return _head(records, self.cfg.test_max_frames)
+
+    def clip_dataset(self, records: list[SequenceRecord]) -> ClipDataset:
+        """A :class:`ClipDataset` of ``records`` with this dataset's prior, crop and categories."""
+        return ClipDataset(
+            records,
+            categories={c: self.category(c) for c in sorted({r.category for r in records})},
+            prior=self.human_prior,
+            body_model=self.body_model,
+            crop=self.cfg.crop,
+            object_tokens=self.cfg.object_tokens,
+            features=self._features,
+        )
+
+    def dataset(self, stage: Literal["train", "val", "test"]) -> ClipDataset:
+        if stage not in self._datasets:
+            records = self.records("train") if stage == "train" else self._eval_records(stage)
+            if not records:
+                raise ValueError(f"{type(self).__name__}: the {stage} split has no usable sequences")
+            self._datasets[stage] = self.clip_dataset(records)
+        return self._datasets[stage]
+
+    # ------------------------------------------------------------------ feature cache
+    def attach_feature_cache(self, store: Optional[FeatureStore]) -> None:
+        """Let every dataset (made or to be made) carry the features of ``store`` (None: none)."""
+        self._features = store
+        for dataset in self._datasets.values():
+            dataset.features = store
+
+    def _open_feature_cache(self) -> FeatureStore:
+        module = getattr(getattr(self, "trainer", None), "lightning_module", None)
+        recipe, net = getattr(module, "cfg", None), getattr(module, "net", None)
+        if recipe is None or net is None:
+            raise ValueError(
+                "data.feature_cache.enabled needs the recipe and backbone of the model being trained: run "
+                "through `tho fit` (a Trainer with THOSystem), or call attach_feature_cache("
+                "tho.data.feature_cache.open_feature_cache(recipe, backbone)) before setup"
+            )
+        return open_feature_cache(recipe, net.backbone)
+
+    # ------------------------------------------------------------------ Lightning hooks
+    def setup(self, stage: Optional[str] = None) -> None:
+        if self.cfg.feature_cache.enabled and self._features is None:
+            self.attach_feature_cache(self._open_feature_cache())
+        if stage in (None, "fit"):
+            self.dataset("train")
+        if stage in (None, "fit", "validate"):
+            self.dataset("val")
+        if stage in (None, "test", "predict"):
+            self.dataset("test")
+
+    def _rank(self) -> tuple[int, int]:
+        trainer = getattr(self, "trainer", None)
+        if trainer is not None:
+            return trainer.global_rank, trainer.world_size
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            return torch.distributed.get_rank(), torch.distributed.get_world_size()
+        return 0, 1
+
+    def _loader(self, dataset: ClipDataset, sampler, **kwargs) -> torch.utils.data.DataLoader:
+        workers = self.cfg.num_workers
+        return torch.utils.data.DataLoader(
+            dataset,
+            sampler=sampler,
+            num_workers=workers,
+            persistent_workers=workers > 0,  # keeps each worker's per-sequence prior cache
+            pin_memory=torch.cuda.is_available(),
+            worker_init_fn=_init_worker if workers > 0 else None,
+            **kwargs,
+        )
+
+    def train_dataloader(self) -> torch.utils.data.DataLoader:
+        dataset = self.dataset("train")
+        lengths = [len(r) for r in dataset.records]
+        clip_len = self.cfg.clip_len
+        rank, world = self._rank()
+        # default: as many clips as it takes to cover the data once, at least one batch per rank
+        num_clips = self.cfg.train_clips_per_epoch or max(
+            sum(-(-n // clip_len) for n in lengths), self.cfg.batch_size * world
+        )
+        sampler = RandomClipSampler(
+            lengths, clip_len, max(num_clips, world), seed=self.seed, rank=rank, world_size=world
+        )
+        # skippable: a run resumed from a mid-epoch checkpoint continues with the same batches
+        batches = SkippableBatchSampler(sampler, self.cfg.batch_size, drop_last=len(sampler) >= self.cfg.batch_size)
+        return self._loader(dataset, None, batch_sampler=batches, collate_fn=functools.partial(collate_with_features, pad_to=clip_len))
+
+    def _eval_loader(self, stage: Literal["val", "test"]) -> torch.utils.data.DataLoader:
+        dataset = self.dataset(stage)
+        rank, world = self._rank()
+        if world > 1:
+            from .sharding import SequenceShardSampler
+
+            sampler = SequenceShardSampler(
+                dataset, lengths=[len(r) for r in dataset.records], num_replicas=world, rank=rank
+            )
+        else:
+            sampler = torch.utils.data.SequentialSampler(dataset)
+        return self._loader(dataset, sampler, batch_size=1, collate_fn=collate_with_features)
+
+    def val_dataloader(self) -> torch.utils.data.DataLoader:
+        return self._eval_loader("val")
+
+    def test_dataloader(self) -> torch.utils.data.DataLoader:
+        return self._eval_loader("test")
+
+    def predict_dataloader(self) -> torch.utils.data.DataLoader:
+        return self._eval_loader("test")

@@ -1,0 +1,221 @@
+"""ClipDataset: frames, masks, human prior and interaction-centric crops of sequence clips.
+
+Per clip of T frames it reads the RGB frames and the human and object masks (cv2), takes the
+human prior of the sequence, computes the interaction-centric crop of every frame (paper
+Sec. 3.1) and returns the tensors of one batch element (see ``docs/ARCHITECTURE.md``, "Batch";
+:func:`tho.data.collate` stacks and pads them).
+
+The prior, its pelvis joints (body model on CPU) and their projections are computed once per
+sequence and cached in the process (each DataLoader worker keeps its own cache); only the frames
+of the requested clip are read from disk. A prior's optional mesh (``vertices [T, V, 3]``, large
+for long sequences) is kept for the ``vertex_cache`` most recently used sequences only.
+
+Items are addressed by ``int`` (a whole sequence, for evaluation) or ``(sequence, start, length)``
+(a training clip, as :class:`tho.data.RandomClipSampler` yields them).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Union
+
+import cv2
+import numpy as np
+import torch
+
+from tho.body_model import gender_index
+from tho.geometry import crop_intrinsics, project
+
+from .body import pelvis_joints
+from .config import CropConfig
+from .crop import crop_box, crop_frame
+from .objects import ObjectCategory, ObjectTemplate
+from .record import SequenceRecord
+
+if TYPE_CHECKING:
+    from .feature_cache import FeatureStore
+
+PRIOR_KEYS = {"global_orient": (3, 3), "body_pose": (21, 3, 3), "betas": (10,), "transl": (3,)}
+Key = Union[int, tuple[int, int, int]]
+
+
+def check_prior(prior: Mapping[str, np.ndarray], record: SequenceRecord) -> dict[str, np.ndarray]:
+    """Validate a human prior's output against the contract; float32 copies."""
+    n = len(record)
+    out = {}
+    for key, shape in PRIOR_KEYS.items():
+        if key not in prior:
+            raise ValueError(f"human prior for {record.name} has no {key!r}; it must return {sorted(PRIOR_KEYS)}")
+        value = np.ascontiguousarray(prior[key], dtype=np.float32)
+        if value.shape != (n, *shape):
+            raise ValueError(f"human prior for {record.name}: {key!r} has shape {value.shape}, expected {(n, *shape)}")
+        out[key] = value
+    if prior.get("vertices") is not None:
+        verts = np.asarray(prior["vertices"], dtype=np.float32)
+        if verts.ndim != 3 or verts.shape[0] != n or verts.shape[2] != 3:
+            raise ValueError(f"human prior for {record.name}: 'vertices' has shape {verts.shape}, expected ({n}, V, 3)")
+        out["vertices"] = verts
+    return out
+
+
+class ClipDataset(torch.utils.data.Dataset):
+    """Clips of :class:`SequenceRecord` s with their crops, prior and ground truth.
+
+    ``prior``: a human-prior plugin (``record -> dict``); ``body_model``: a CPU
+    ``tho.body_model.BodyModel`` (for the prior's pelvis); ``categories``: category name ->
+    :class:`ObjectCategory`; ``features``: a feature cache (:mod:`tho.data.feature_cache`) whose
+    backbone feature maps the items then carry as ``features [T, C, h, w]`` float16.
+    """
+
+    def __init__(
+        self,
+        records: list[SequenceRecord],
+        *,
+        categories: Mapping[str, ObjectCategory],
+        prior: Callable[[SequenceRecord], dict],
+        body_model: torch.nn.Module,
+        crop: CropConfig,
+        object_tokens: int = 64,
+        vertex_cache: int = 4,
+        features: Optional[FeatureStore] = None,
+    ):
+        missing = sorted({r.category for r in records} - set(categories))
+        if missing:
+            raise ValueError(f"no object category for {missing}; known: {sorted(categories)}")
+        self.records = records
+        self.categories = dict(categories)
+        self.prior = prior
+        self.body_model = body_model
+        self.crop = crop
+        self.object_tokens = object_tokens
+        self.vertex_cache = vertex_cache
+        self.features = features
+        self._priors: dict[int, dict[str, np.ndarray]] = {}
+        self._meshed: set[int] = set()  # sequences whose prior has a mesh
+        self._vertices: OrderedDict[int, np.ndarray] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    # ------------------------------------------------------------------ per-sequence caches
+    def template(self, category: str, root: str) -> ObjectTemplate:
+        return self.categories[category].template(root, self.object_tokens)
+
+    def sequence_prior(self, index: int) -> dict[str, np.ndarray]:
+        """The prior of sequence ``index`` plus ``pelvis [T, 3]`` and ``pelvis_2d [T, 2]`` (cached)."""
+        prior = self._priors.get(index)
+        if prior is None or (index in self._meshed and index not in self._vertices):
+            prior = self._compute_prior(index)
+        out = dict(prior)
+        if index in self._vertices:
+            self._vertices.move_to_end(index)
+            out["vertices"] = self._vertices[index]
+        return out
+
+    def _compute_prior(self, index: int) -> dict[str, np.ndarray]:
+        record = self.records[index]
+        prior = check_prior(self.prior(record), record)
+        vertices = prior.pop("vertices", None)
+        prior["pelvis"] = pelvis_joints(
+            self.body_model, prior["global_orient"], prior["body_pose"], prior["betas"], prior["transl"], record.gender
+        )
+        prior["pelvis_2d"] = project(record.K, prior["pelvis"][:, None])[:, 0].astype(np.float32)
+        self._priors[index] = prior
+        if vertices is not None:
+            self._meshed.add(index)
+            self._vertices[index] = vertices
+            while len(self._vertices) > max(self.vertex_cache, 1):
+                self._vertices.popitem(last=False)
+        return prior
+
+    # ------------------------------------------------------------------ frames
+    def _read(self, record: SequenceRecord, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        W, H = record.image_size
+        bgr = cv2.imread(record.image_paths[t], cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise FileNotFoundError(
+                f"sequence {record.name}, frame {record.frame_ids[t]}: cannot read image {record.image_paths[t]}"
+            )
+        if bgr.shape[:2] != (H, W):
+            raise ValueError(
+                f"sequence {record.name}, frame {record.frame_ids[t]}: image {record.image_paths[t]} is "
+                f"{bgr.shape[1]}x{bgr.shape[0]}, the calibration says {W}x{H}"
+            )
+        masks = []
+        for kind, path in (("human", record.human_mask_paths[t]), ("object", record.object_mask_paths[t])):
+            mask = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+            if mask is None:
+                raise FileNotFoundError(
+                    f"sequence {record.name}, frame {record.frame_ids[t]}: cannot read {kind} mask {path} "
+                    "(run `tho data check` on the dataset to list every missing file)"
+                )
+            if mask.shape != (H, W):
+                if mask.shape[0] * W != mask.shape[1] * H:
+                    raise ValueError(
+                        f"sequence {record.name}, frame {record.frame_ids[t]}: {kind} mask {path} is "
+                        f"{mask.shape[1]}x{mask.shape[0]}, the image {W}x{H}"
+                    )
+                mask = cv2.resize(mask, (W, H), interpolation=cv2.INTER_NEAREST)  # same aspect, other scale
+            masks.append(mask)
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), masks[0], masks[1]
+
+    # ------------------------------------------------------------------ items
+    def __getitem__(self, key: Key) -> dict[str, Any]:
+        if isinstance(key, (tuple, list)):
+            index, start, length = (int(k) for k in key)
+        else:
+            index, start, length = int(key), 0, len(self.records[int(key)])
+        record = self.records[index]
+        if not 0 <= start < start + length <= len(record):
+            raise IndexError(f"clip [{start}, {start + length}) outside sequence {record.name} of {len(record)} frames")
+        frames = np.arange(start, start + length)
+        prior = self.sequence_prior(index)
+        size = self.crop.size
+
+        crops = np.empty((length, 5, size, size), dtype=np.uint8)
+        boxes = np.empty((length, 3), dtype=np.float32)
+        for i, t in enumerate(frames):
+            rgb, human, obj = self._read(record, t)
+            boxes[i] = crop_box(self.crop, prior["pelvis_2d"][t], human, obj, record.image_size)
+            crops[i] = crop_frame(rgb, human, obj, boxes[i], size)
+        K = np.broadcast_to(record.K, (length, 3, 3)).astype(np.float32)
+
+        template = self.template(record.category, record.template_root)
+        item: dict[str, Any] = {
+            "crops": torch.from_numpy(crops),
+            "K_crop": torch.from_numpy(crop_intrinsics(K, boxes, size).astype(np.float32)),
+            "box": torch.from_numpy(boxes),
+            "K": torch.from_numpy(K),
+            "image_size": torch.tensor(record.image_size, dtype=torch.float32),
+            "frame_index": torch.from_numpy(frames),
+            "gender": torch.tensor(gender_index(record.gender)),
+            "obj_points": torch.from_numpy(template.points),
+            "obj_verts": torch.from_numpy(template.verts),
+            "obj_faces": torch.from_numpy(template.faces),
+            "seq_name": record.name,
+            "category": record.category,
+            "start": torch.tensor(start),
+        }
+        for k in PRIOR_KEYS:
+            item[f"prior_{k}"] = torch.from_numpy(prior[k][frames])
+        if self.features is not None:
+            ids = record.frame_ids[start : start + length]
+            item["features"] = torch.from_numpy(self.features.read(record.name, ids))
+        if prior.get("vertices") is not None:
+            item["prior_vertices"] = torch.from_numpy(prior["vertices"][frames])
+        if record.gt is not None:
+            gt = record.gt
+            if gt.hand_pose is not None:
+                hand = gt.hand_pose[frames]
+            else:  # flat hands
+                hand = np.broadcast_to(np.eye(3, dtype=np.float32), (length, 30, 3, 3))
+            item.update(
+                gt_global_orient=torch.from_numpy(gt.global_orient[frames]),
+                gt_body_pose=torch.from_numpy(gt.body_pose[frames]),
+                gt_hand_pose=torch.from_numpy(np.ascontiguousarray(hand)),
+                gt_betas=torch.from_numpy(gt.betas[frames]),
+                gt_transl=torch.from_numpy(gt.transl[frames]),
+                gt_obj_R=torch.from_numpy(gt.obj_R[frames]),
+                gt_obj_T=torch.from_numpy(gt.obj_T[frames]),
+            )
+        return item

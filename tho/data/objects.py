@@ -1,0 +1,237 @@
+"""Object categories and their rigid templates (paper Sec. 3: "given ... a rigid 3D object template").
+
+An :class:`ObjectCategory` names a template file (a path pattern relative to the dataset root),
+its symmetry and scale. Its :meth:`ObjectCategory.template` loads an :class:`ObjectTemplate`:
+vertices centred at their mean (the BEHAVE convention ``V = (V_file - mean) @ R.T + T``, see
+``tho.geometry``), faces, and the ``N_o`` object token points: farthest-point samples of the
+template surface, computed here from any mesh so that a new category needs no hand-made keypoints.
+Vertex order is kept exactly as in the file, because the V2V metric compares vertices one to one.
+
+Categories are ``object`` plugins. :func:`define_category` registers one in a line (the built-ins
+in ``tho_plugins.objects`` do); a recipe-listed module or a package's entry point can call it, or
+register its own factory with ``@register("object", "mycat", config=...)`` returning an
+:class:`ObjectCategory`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+import trimesh
+
+Symmetry = Literal["none", "axial", "sphere"]
+SURFACE_SAMPLES = 4096  # dense area-uniform samples the token points are chosen from
+MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb")
+
+
+def farthest_point_sampling(points: np.ndarray, k: int, start: Optional[int] = None) -> np.ndarray:
+    """Indices of ``k`` farthest-point samples of ``points [N, 3]`` (deterministic).
+
+    Starts from ``start`` or, by default, the point farthest from the centroid, then repeatedly
+    adds the point farthest from the chosen set.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    n = len(points)
+    if k > n:
+        raise ValueError(f"cannot choose {k} farthest points out of {n}")
+    if start is None:
+        start = int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))
+    chosen = np.empty(k, dtype=np.int64)
+    chosen[0] = start
+    dist = np.linalg.norm(points - points[start], axis=1)
+    for i in range(1, k):
+        chosen[i] = int(np.argmax(dist))
+        dist = np.minimum(dist, np.linalg.norm(points - points[chosen[i]], axis=1))
+    return chosen
+
+
+def symmetry_axis_of(samples: np.ndarray) -> np.ndarray:
+    """The axis of an axially symmetric shape from area-uniform surface ``samples [N, 3]``.
+
+    Its second moments have two equal eigenvalues; the axis is the eigenvector of the third, the
+    one farthest (relatively) from the other two. The sign is fixed so that the largest component
+    is positive.
+    """
+    centred = samples - samples.mean(0)
+    evals, evecs = np.linalg.eigh(centred.T @ centred / len(samples))  # ascending
+    low_gap = (evals[1] - evals[0]) / max(evals[1], 1e-12)
+    high_gap = (evals[2] - evals[1]) / max(evals[2], 1e-12)
+    axis = evecs[:, 2] if high_gap > low_gap else evecs[:, 0]
+    return (axis * np.sign(axis[np.argmax(np.abs(axis))])).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class ObjectTemplate:
+    """A centred rigid template.
+
+    ``verts [V, 3]`` (float32, metres, mean at the origin), ``faces [F, 3]`` (int64),
+    ``points [N_o, 3]`` token points on the surface, ``offset [3]``: the mean subtracted from the
+    (scaled) file coordinates, so ``V_file * scale = verts + offset`` (datasets whose poses refer to
+    the uncentred file fold it into the translation: ``T_centred = T + R @ offset``).
+    ``symmetry_axis [3]`` is set for axial symmetry.
+    """
+
+    name: str
+    verts: np.ndarray
+    faces: np.ndarray
+    points: np.ndarray
+    offset: np.ndarray
+    symmetry: str = "none"
+    symmetry_axis: Optional[np.ndarray] = None
+    path: str = ""
+
+    @classmethod
+    def from_mesh(
+        cls,
+        verts: np.ndarray,
+        faces: np.ndarray,
+        *,
+        num_points: int = 64,
+        name: str = "",
+        scale: float = 1.0,
+        symmetry: str = "none",
+        symmetry_axis: Optional[tuple[float, float, float]] = None,
+        path: str = "",
+    ) -> ObjectTemplate:
+        """Centre ``verts [V, 3]`` (times ``scale``) and compute the token points."""
+        verts = np.asarray(verts, dtype=np.float64) * scale
+        faces = np.asarray(faces, dtype=np.int64)
+        where = f" ({path})" if path else ""
+        if verts.ndim != 2 or verts.shape[1] != 3 or len(verts) == 0:
+            raise ValueError(f"object template {name!r}{where}: vertices must be [V, 3], got {verts.shape}")
+        if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+            raise ValueError(
+                f"object template {name!r}{where}: needs a triangle mesh, got faces of shape {faces.shape}"
+            )
+        if faces.min() < 0 or faces.max() >= len(verts):
+            raise ValueError(f"object template {name!r}{where}: face indices outside [0, {len(verts)})")
+        offset = verts.mean(0)
+        verts = verts - offset
+        mesh = trimesh.Trimesh(verts, faces, process=False)
+        if mesh.area <= 0:
+            raise ValueError(f"object template {name!r}{where}: the mesh has zero surface area")
+        samples, _ = trimesh.sample.sample_surface(mesh, max(SURFACE_SAMPLES, 32 * num_points), seed=0)
+        points = samples[farthest_point_sampling(samples, num_points)]
+        axis = None
+        if symmetry == "axial":
+            axis = (
+                symmetry_axis_of(samples)
+                if symmetry_axis is None
+                else np.asarray(symmetry_axis, np.float32) / np.linalg.norm(symmetry_axis)
+            )
+        return cls(
+            name=name,
+            verts=verts.astype(np.float32),
+            faces=faces,
+            points=points.astype(np.float32),
+            offset=offset.astype(np.float32),
+            symmetry=symmetry,
+            symmetry_axis=axis,
+            path=path,
+        )
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, **kwargs) -> ObjectTemplate:
+        """Read a mesh file (ply/obj/...) keeping its vertex order, then :meth:`from_mesh`."""
+        path = Path(path)
+        mtime = path.stat().st_mtime_ns if path.is_file() else -1
+        if mtime < 0:
+            raise FileNotFoundError(f"object template not found: {path}")
+        return _load_cached(str(path), mtime, tuple(sorted(kwargs.items())))
+
+
+@functools.lru_cache(maxsize=64)
+def _load_cached(path: str, mtime: int, kwargs: tuple) -> ObjectTemplate:
+    try:
+        mesh = trimesh.load(path, process=False, force="mesh")
+    except Exception as exc:  # noqa: BLE001 -- trimesh raises many types; say which file
+        raise ValueError(f"cannot read object template {path}: {exc}") from exc
+    return ObjectTemplate.from_mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), path=path, **dict(kwargs))
+
+
+@dataclass(frozen=True)
+class ObjectCategory:
+    """A rigid object category: where its template lies and how to treat it.
+
+    ``template_path`` is relative to the dataset root (or absolute); ``symmetry`` is ``none``,
+    ``axial`` (axis from ``symmetry_axis`` or estimated from the template) or ``sphere``;
+    ``scale`` converts the file's units to metres.
+    """
+
+    name: str
+    template_path: str
+    symmetry: Symmetry = "none"
+    scale: float = 1.0
+    symmetry_axis: Optional[tuple[float, float, float]] = None
+
+    def template_file(self, root: str | os.PathLike) -> Path:
+        path = Path(self.template_path)
+        return path if path.is_absolute() else Path(root) / path
+
+    def template(self, root: str | os.PathLike, num_points: int = 64) -> ObjectTemplate:
+        """Load the centred template of this category from the dataset ``root``."""
+        path = self.template_file(root)
+        if not path.is_file():
+            folder = path.parent
+            if not folder.is_dir():
+                hint = f" {folder} does not exist."
+            else:
+                found = sorted(p.name for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
+                hint = f" Meshes in {folder}: {', '.join(found) or '(none)'}."
+            raise FileNotFoundError(
+                f"object category {self.name!r}: template {path} not found.{hint} "
+                f"Set the category's 'template' option (relative to the dataset root) to the right file."
+            )
+        return ObjectTemplate.load(
+            path,
+            num_points=num_points,
+            name=self.name,
+            scale=self.scale,
+            symmetry=self.symmetry,
+            symmetry_axis=self.symmetry_axis,
+        )
+
+
+def make_category(cfg) -> ObjectCategory:
+    """An object category with a template file, symmetry and scale (see ``define_category``)."""
+    return ObjectCategory(cfg.category, cfg.template, cfg.symmetry, cfg.scale, cfg.symmetry_axis)
+
+
+def define_category(
+    name: str,
+    template: str,
+    *,
+    symmetry: Symmetry = "none",
+    scale: float = 1.0,
+    symmetry_axis: Optional[tuple[float, float, float]] = None,
+    module: str = "",
+) -> type:
+    """Register the ``object`` plugin ``name``; returns its config dataclass.
+
+    The config's fields (``template``, ``symmetry``, ``scale``, ``symmetry_axis``) default to the
+    arguments, so a recipe may override any of them under ``data.objects.<name>``.
+    """
+    from tho.registry import register
+
+    config = dataclasses.make_dataclass(
+        "".join(p.capitalize() for p in name.split("_")) + "ObjectConfig",
+        [
+            ("template", str, dataclasses.field(default=template)),
+            ("symmetry", Symmetry, dataclasses.field(default=symmetry)),
+            ("scale", float, dataclasses.field(default=scale)),
+            ("symmetry_axis", Optional[tuple[float, float, float]], dataclasses.field(default=symmetry_axis)),
+        ],
+        namespace={
+            "category": name,
+            "__doc__": f"Object category {name!r}: template path relative to the dataset root.",
+        },
+    )
+    config.__module__ = module or __name__
+    register("object", name, config=config)(make_category)
+    return config
