@@ -221,6 +221,15 @@ class THODataModule(L.LightningDataModule):
         if world > 1:
             from .sharding import SequenceShardSampler
 
+            if len(dataset) < world:
+                # Lightning skips an empty evaluation loop on that rank, which would then never
+                # join the metric synchronisation: refuse instead of hanging
+                key = "data.val_sequences" if stage == "val" else "the test split"
+                raise ValueError(
+                    f"{stage} evaluation under DDP needs at least one whole sequence per rank: "
+                    f"{len(dataset)} sequence(s) for {world} ranks (raise {key}, or evaluate on fewer devices)"
+                )
+
             sampler = SequenceShardSampler(
                 dataset, lengths=[len(r) for r in dataset.records], num_replicas=world, rank=rank
             )

@@ -1,0 +1,30 @@
+# THO: `make demo` installs everything and trains + evaluates on the synthetic world;
+# `make test` installs everything and runs the test suite.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+# The CPU build of torch that this kind of machine has on disk; elsewhere pick your own build
+# (e.g. `make install TORCH_SPEC='torch==2.13.0 --index-url https://download.pytorch.org/whl/cu128'`).
+TORCH_SPEC ?= torch==2.13.0
+STAMP := $(shell date +%Y%m%d-%H%M%S)
+DEMO_DIR ?= runs/demo/$(STAMP)
+
+.PHONY: install demo test bench clean-venv
+
+install: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml setup.py
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q $(TORCH_SPEC)
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $@
+
+demo: install
+	$(BIN)/tho fit recipes/demo.yaml run.dir=$(DEMO_DIR)
+	$(BIN)/tho test $(DEMO_DIR) --ckpt best
+
+test: install
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+
+clean-venv:
+	rm -rf $(VENV)

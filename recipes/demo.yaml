@@ -1,0 +1,88 @@
+# The demo: THO on the synthetic world, small enough for two CPU cores in minutes.
+# Same network and losses as full.yaml, scaled down: a stand-in ViT instead of DINOv3, the
+# oracle prior (ground truth + temporally correlated noise) instead of GVHMR, width 128,
+# 2 TIAT layers with window 16. The world is generated on first use (and cached).
+base: full.yaml
+
+paths:
+  data: ${oc.env:THO_DATA,data}
+  synthetic: ${paths.data}/synthetic
+
+run:
+  name: demo
+
+body_model:
+  name: smplh
+  model_dir: ${paths.synthetic}/body_models   # the world's procedural body, SMPL-H file format
+  genders: [male, female, neutral]
+
+data:
+  name: synthetic
+  root: ${paths.synthetic}
+  sequences: 24
+  frames: 90
+  width: 320
+  height: 240
+  batch_size: 4
+  num_workers: 1
+  clip_len: 32
+  object_tokens: 64
+  train_clips_per_epoch: 64
+  val_sequences: 4
+  val_max_frames: 45
+  crop:
+    mode: interaction
+    size: 128
+    margin: 1.2
+  human_prior:
+    name: oracle
+    body_rot_deg: 5.0
+    root_rot_deg: 3.0
+    transl_m: 0.02
+    depth_m: 0.08
+    betas: 0.3
+    smoothness: 8.0
+
+model:
+  dim: 128
+  n_human_tokens: 431
+  backbone:
+    name: standin_vit
+    patch_size: 8
+    width: 96
+    depth: 3
+    heads: 4
+  spatial:
+    name: scat
+    heads: 4
+    ffn_ratio: 4.0
+  temporal:
+    name: rope_local
+    layers: 2
+    heads: 4
+    ffn_ratio: 4.0
+    window: 16
+
+optim:
+  lr: 1.0e-3
+  lr_min: 1.0e-5
+  weight_decay: 1.0e-2
+  warmup_steps: 20
+
+trainer:
+  max_epochs: 12
+  accelerator: cpu
+  devices: 1
+  strategy: auto
+  precision: 32-true
+  log_every_n_steps: 5
+  ckpt_every_n_steps: 50
+
+eval:
+  protocol: first_frame
+  num_samples: 10000
+
+logging:
+  csv: true
+  wandb:
+    enabled: false

@@ -1,0 +1,68 @@
+"""Shared fixtures: a tiny synthetic world (generated once, cached under .cache/) and the
+overrides that shrink recipes/demo.yaml to a few seconds per run."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+DEMO = REPO / "recipes" / "demo.yaml"
+TINY_WORLD = dict(sequences=6, frames=16, seed=0, width=160, height=120)
+
+
+@pytest.fixture(scope="session")
+def tiny_world() -> Path:
+    """6 sequences x 16 frames at 160x120 (Date03 = 2 test sequences); cached, lock-protected."""
+    from tho.synth import ensure_world
+
+    return ensure_world(REPO / ".cache" / "tests" / "tiny-world", workers=1, **TINY_WORLD)
+
+
+def tiny_overrides(world: Path, run_dir: Path | None = None) -> list[str]:
+    """recipes/demo.yaml at toy size: the same code paths, seconds instead of minutes."""
+    ov = [
+        f"paths.synthetic={world}",
+        f"data.sequences={TINY_WORLD['sequences']}",
+        f"data.frames={TINY_WORLD['frames']}",
+        f"data.width={TINY_WORLD['width']}",
+        f"data.height={TINY_WORLD['height']}",
+        "data.num_workers=0",
+        "data.batch_size=2",
+        "data.clip_len=8",
+        "data.train_clips_per_epoch=6",
+        "data.val_sequences=1",
+        "data.val_max_frames=8",
+        "data.crop.size=64",
+        "model.dim=32",
+        "model.n_human_tokens=64",
+        "model.backbone.width=32",
+        "model.backbone.depth=1",
+        "model.backbone.heads=2",
+        "model.spatial.heads=2",
+        "model.temporal.layers=1",
+        "model.temporal.heads=2",
+        "model.temporal.window=4",
+        "eval.num_samples=300",
+        "trainer.max_epochs=2",
+        "trainer.log_every_n_steps=1",
+        "trainer.ckpt_every_n_steps=0",
+        "trainer.enable_progress_bar=false",
+        "optim.warmup_steps=0",
+    ]
+    if run_dir is not None:
+        ov.append(f"run.dir={run_dir}")
+    return ov
+
+
+def run_tho(*args: str, env: dict | None = None, timeout: int = 600, check: bool = True) -> subprocess.CompletedProcess:
+    """Run the CLI in a fresh process (as a user would)."""
+    e = dict(os.environ, THO_NO_PROGRESS="1", PYTHONUNBUFFERED="1", **(env or {}))
+    r = subprocess.run([sys.executable, "-m", "tho.cli", *args], capture_output=True, text=True, timeout=timeout, env=e, cwd=REPO)
+    if check and r.returncode != 0:
+        raise AssertionError(f"tho {' '.join(args)} exited {r.returncode}\n--- stdout\n{r.stdout[-4000:]}\n--- stderr\n{r.stderr[-6000:]}")
+    return r

@@ -1,0 +1,64 @@
+"""End to end through the CLI: fit -> run directory -> validate / test -> result tables."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+import torch
+
+from conftest import DEMO, run_tho, tiny_overrides
+
+
+@pytest.fixture(scope="module")
+def fitted(tiny_world, tmp_path_factory):
+    run = tmp_path_factory.mktemp("runs") / "e2e"
+    r = run_tho("fit", str(DEMO), *tiny_overrides(tiny_world, run))
+    return run, r
+
+
+def test_run_directory_is_self_describing(fitted):
+    run, r = fitted
+    assert f"run directory: {run}" in r.stdout
+    for f in ("config.yaml", "overrides.txt", "meta.json", "checkpoints/last.ckpt", "checkpoints/best.ckpt",
+              "logs/metrics.csv"):
+        assert (run / f).is_file(), f
+    meta = json.loads((run / "meta.json").read_text())["invocations"][-1]
+    assert meta["verb"] == "fit" and meta["versions"]["torch"] and "commit" in meta["git"]
+    assert "model.dim=32" in (run / "overrides.txt").read_text()
+    rows = list(csv.DictReader(open(run / "logs" / "metrics.csv")))
+    cols = set(rows[0])
+    # every loss term is logged on its own, and the validation metrics
+    for term in ("rot_h", "betas_h", "trans_h", "rot_o", "trans_o", "verts_h", "verts_o", "joints", "edge",
+                 "rel_dist", "vel_h", "acc_h", "reg_h", "vel_o", "acc_o", "reg_o", "loss"):
+        assert f"train/{term}" in cols, term
+    for m in ("cd_h", "cd_o", "cd_c", "v2v", "acc_h", "acc_o"):
+        assert f"val/{m}" in cols
+    ckpt = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    assert ckpt["hyper_parameters"]["recipe"]["model"]["dim"] == 32
+    assert not any(k.startswith("body_model.") for k in ckpt["state_dict"])  # no licensed arrays
+
+
+def test_test_writes_tables_and_checkpoint_alone_suffices(fitted, tmp_path):
+    run, _ = fitted
+    r = run_tho("test", str(run), "--ckpt", "best")
+    out = run / "test"
+    res = json.loads((out / "results.json").read_text())
+    assert set(res["summary"]) >= {"cd_h", "cd_o", "cd_c", "v2v", "acc_h", "acc_o"}
+    assert "CD_c" in r.stdout and "V2V" in r.stdout  # the printed Table-1 layout
+    seqs = list(csv.DictReader(open(out / "per_sequence.csv")))
+    assert len(seqs) == 2 and all(s["sequence"].startswith("Date03") for s in seqs)
+    assert (out / "per_category.csv").is_file() and (out / "table.md").is_file()
+    # the checkpoint is self-describing: no recipe needed
+    r2 = run_tho("test", "--ckpt", str(run / "checkpoints" / "best.ckpt"), "--out", str(tmp_path / "t"))
+    res2 = json.loads((tmp_path / "t" / "results.json").read_text())
+    assert res2["summary"] == pytest.approx(res["summary"], rel=1e-6)
+
+
+def test_validate_and_resume_verbs(fitted):
+    run, _ = fitted
+    r = run_tho("validate", str(run), "--ckpt", "last")
+    assert "val/cd_c" in r.stdout
+    bad = run_tho("test", str(run), "--ckpt", "nonexistent.ckpt", check=False)
+    assert bad.returncode == 2 and "no such checkpoint" in bad.stderr

@@ -1,0 +1,276 @@
+"""The `tho` command line.
+
+    tho fit RECIPE|RUN_DIR [k=v ...] [--ckpt last|best|PATH]
+    tho validate|test RECIPE|RUN_DIR [k=v ...] --ckpt last|best|PATH
+    tho config RECIPE [k=v ...]
+    tho plugins list [KIND] [PATTERN] | tho plugins doctor
+    tho data synth --out DIR ... | tho data check ROOT --dataset behave|intercap
+
+Heavy imports (torch, lightning, plugins) happen inside the verbs, so `tho --help` is instant and
+works even when an installed third-party plugin is broken.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _add_run_args(p: argparse.ArgumentParser, ckpt_help: str, target_required: bool = True) -> None:
+    p.add_argument("target", nargs=None if target_required else "?", metavar="RECIPE|RUN_DIR",
+                   help="a recipe YAML file or an existing run directory")
+    p.add_argument("overrides", nargs="*", metavar="k=v", help="recipe overrides, e.g. trainer.max_epochs=3")
+    p.add_argument("--ckpt", default=None, help=ckpt_help)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="tho", description="THO: real-time 4D human-object interaction reconstruction.")
+    sub = ap.add_subparsers(dest="verb", metavar="VERB")
+    sub.required = True
+
+    p = sub.add_parser("fit", help="train a model", description="Train THO from a recipe (new run directory) "
+                       "or continue a run directory (--ckpt last resumes a killed run).")
+    _add_run_args(p, "resume from last|best|PATH")
+
+    for verb, what in (("validate", "validation split"), ("test", "test split; writes results tables")):
+        p = sub.add_parser(verb, help=f"evaluate on the {what}",
+                           description=f"Evaluate a checkpoint on the {what}. With --ckpt PATH and no recipe, "
+                           "the recipe stored in the checkpoint is used.")
+        _add_run_args(p, "last|best|PATH (required)", target_required=False)
+        p.add_argument("--out", default=None, help="where to write results (default RUN_DIR/<verb>)")
+
+    p = sub.add_parser("config", help="print the resolved recipe", description="Load, inherit, override and "
+                       "validate a recipe, then print it as YAML.")
+    p.add_argument("target", metavar="RECIPE|RUN_DIR")
+    p.add_argument("overrides", nargs="*", metavar="k=v")
+
+    p = sub.add_parser("plugins", help="list plugins or diagnose plugin loading",
+                       description="List registered plugins, or show plugins that failed to load.")
+    psub = p.add_subparsers(dest="plugins_verb", metavar="list|doctor")
+    psub.required = True
+    pl = psub.add_parser("list", help="kind, name, origin and doc of every plugin", description="List plugins; "
+                         "KIND and PATTERN accept shell wildcards (e.g. `tho plugins list temporal 'rope*'`).")
+    pl.add_argument("kind", nargs="?", default="*")
+    pl.add_argument("pattern", nargs="?", default="*")
+    psub.add_parser("doctor", help="show plugin import failures with tracebacks",
+                    description="Import every plugin entry point and report failures.")
+
+    p = sub.add_parser("data", help="synthetic world and dataset checks", description="Dataset tools.")
+    dsub = p.add_subparsers(dest="data_verb", metavar="synth|check")
+    dsub.required = True
+    ps = dsub.add_parser("synth", help="generate the synthetic world (BEHAVE 30 fps layout)",
+                         description="Generate the deterministic synthetic world in the BEHAVE 30 fps layout.")
+    ps.add_argument("--out", required=True, help="output directory")
+    ps.add_argument("--sequences", type=int, default=24)
+    ps.add_argument("--frames", type=int, default=90)
+    ps.add_argument("--seed", type=int, default=0)
+    ps.add_argument("--width", type=int, default=320)
+    ps.add_argument("--height", type=int, default=240)
+    ps.add_argument("--workers", type=int, default=2)
+    pc = dsub.add_parser("check", help="validate a dataset tree", description="Validate a BEHAVE or InterCap tree "
+                         "and print what is missing or inconsistent; non-zero exit when unusable.")
+    pc.add_argument("root")
+    pc.add_argument("--dataset", choices=["behave", "intercap"], required=True)
+    pc.add_argument("--split", default=None, help="split file to check against (optional)")
+    p = sub.add_parser("params", help="parameter count of THONet per component",
+                       description="Build THONet from a recipe and print its parameter count per component "
+                       "(backbone excluded and included). DINOv3 needs no weights for this: pass "
+                       "model.backbone.random_init=true.")
+    p.add_argument("target", metavar="RECIPE|RUN_DIR")
+    p.add_argument("overrides", nargs="*", metavar="k=v")
+
+    p = sub.add_parser("sweep", help="run a list/grid of trials (ablations) and collect the tables",
+                       description="Run every trial of a sweep file as its own process and run directory; "
+                       "rerunning resumes (finished trials are skipped). Writes ablation_table.md/.csv/.png.")
+    p.add_argument("sweep", metavar="SWEEP.yaml")
+    p.add_argument("overrides", nargs="*", metavar="k=v", help="overrides applied to every trial")
+    p.add_argument("--out", default=None, help="sweep directory (default runs/sweeps/<sweep name>)")
+    p.add_argument("--max-parallel", type=int, default=1, help="trials run at once")
+    p.add_argument("--demo", action="store_true", help="run the sweep at demo scale (its `demo:` section)")
+    p.add_argument("--dry-run", action="store_true", help="list the trials and their state only")
+    p.add_argument("--collect", action="store_true", help="only rebuild the tables from finished trials")
+    return ap
+
+
+# --------------------------------------------------------------------------- verbs
+def _seed(cfg) -> None:
+    import lightning as L
+
+    L.seed_everything(int(cfg.get("seed", 0)), workers=True, verbose=False)
+
+
+def cmd_fit(args) -> int:
+    from . import run as runmod
+    from .system import THOSystem
+    from .trainer import build_datamodule, build_trainer
+
+    ctx = runmod.prepare(args.target, args.overrides, "fit")
+    ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if ctx.existing else None)
+    _seed(ctx.cfg)  # before anything is built
+    dm = build_datamodule(ctx.cfg)
+    model = THOSystem(ctx.cfg)
+    trainer = build_trainer(ctx.cfg, ctx.run_dir)
+    print(f"[tho] run directory: {ctx.run_dir}")
+    trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
+    return 0
+
+
+def _load_for_eval(args, verb: str):
+    from omegaconf import OmegaConf
+
+    from . import run as runmod
+    from .config import from_container
+    from .system import THOSystem
+
+    if args.target is None:
+        if not args.ckpt or args.ckpt in ("last", "best"):
+            raise SystemExit(f"tho {verb}: give RECIPE|RUN_DIR, or --ckpt PATH to a checkpoint file")
+        ckpt = runmod.resolve_ckpt(args.ckpt, None)
+        model = THOSystem.load_from_checkpoint(ckpt, map_location="cpu")
+        tree = OmegaConf.to_container(model.cfg, resolve=True)
+        if args.overrides:
+            from .config import apply_overrides
+
+            tree = apply_overrides(tree, args.overrides)
+        cfg = from_container(tree)
+        out = Path(args.out) if args.out else Path(ckpt).resolve().parent.parent / verb
+        return cfg, model, out
+    ctx = runmod.prepare(args.target, args.overrides, verb)
+    if args.ckpt is None:
+        raise SystemExit(f"tho {verb}: --ckpt last|best|PATH is required")
+    ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if runmod.is_run_dir(ctx.run_dir) else None)
+    model = THOSystem.load_from_checkpoint(ckpt, map_location="cpu", recipe=OmegaConf.to_container(ctx.cfg, resolve=True))
+    out = Path(args.out) if args.out else ctx.run_dir / verb
+    return ctx.cfg, model, out
+
+
+def cmd_eval(args) -> int:
+    from .trainer import build_datamodule, build_trainer
+
+    verb = args.verb
+    cfg, model, out = _load_for_eval(args, verb)
+    _seed(cfg)
+    dm = build_datamodule(cfg)
+    trainer = build_trainer(cfg, out, for_eval=True)
+    if verb == "validate":
+        metrics = trainer.validate(model, datamodule=dm)
+        for k, v in (metrics[0] if metrics else {}).items():
+            print(f"{k}: {v:.4f}")
+        return 0
+    trainer.test(model, datamodule=dm)
+    if trainer.global_rank == 0:
+        from .evaluation import write_results
+
+        res = model.test_results
+        table = write_results(out, res["summary"], res["per_sequence"], res["per_category"],
+                              meta={"ckpt": args.ckpt, "protocol": model.eval_cfg.protocol})
+        print(table)
+        print(f"[tho] results written to {out}")
+    return 0
+
+
+def cmd_config(args) -> int:
+    from . import run as runmod
+    from .config import to_yaml
+
+    ctx = runmod.prepare(args.target, args.overrides, "config", write=False)
+    print(to_yaml(ctx.cfg), end="")
+    return 0
+
+
+def cmd_plugins(args) -> int:
+    from . import registry
+
+    if args.plugins_verb == "list":
+        entries = registry.list_plugins(args.kind, args.pattern)
+        w = max([len(e.name) for e in entries] + [4])
+        for e in entries:
+            print(f"{e.kind:<12} {e.name:<{w}}  {e.source:<40}  {e.doc}")
+        fails = registry.failures()
+        if fails:
+            print(f"\n{len(fails)} plugin source(s) failed to load; run `tho plugins doctor`.", file=sys.stderr)
+        return 0
+    fails = registry.failures()
+    n = len(registry.list_plugins())
+    print(f"{n} plugins registered.")
+    if not fails:
+        print("All plugin entry points loaded.")
+        return 0
+    for f in fails:
+        print(f"\nFAILED: {f.source}\n  {f.error}\n" + "\n".join("    " + ln for ln in f.traceback.rstrip().splitlines()))
+    return 1
+
+
+def cmd_data(args) -> int:
+    if args.data_verb == "synth":
+        from .synth import generate_world
+
+        path = generate_world(Path(args.out), sequences=args.sequences, frames=args.frames, seed=args.seed,
+                              width=args.width, height=args.height, workers=args.workers)
+        print(f"[tho] synthetic world written to {path}")
+        return 0
+    from .data.check import check_dataset
+
+    keys = {"split": args.split} if args.split else {}
+    report = check_dataset(Path(args.root), args.dataset, **keys)
+    print(report.format())
+    return report.exit_code
+
+
+def cmd_params(args) -> int:
+    from . import registry
+    from . import run as runmod
+    from .model.thonet import build_thonet
+
+    ctx = runmod.prepare(args.target, args.overrides, "params", write=False)
+    body = registry.build("body_model", ctx.cfg.body_model, path="body_model")
+    net = build_thonet(ctx.cfg.model, body_model=body, path="model")
+    counts = net.parameter_count()
+    print(f"{'component':<24} {'parameters':>14}")
+    for k, v in counts.items():
+        print(f"{k:<24} {v:>14,}")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    import yaml
+
+    from .sweep import collect, run_sweep
+
+    path = Path(args.sweep)
+    name = (yaml.safe_load(path.read_text()) or {}).get("name", path.stem) if path.is_file() else path.stem
+    out = Path(args.out) if args.out else Path("runs") / "sweeps" / (f"{name}-demo" if args.demo else name)
+    if args.collect:
+        collect(path, out)
+        return 0
+    run_sweep(path, out, max_parallel=args.max_parallel, demo=args.demo, extra=args.overrides, dry_run=args.dry_run)
+    print(f"[tho] sweep directory: {out}")
+    return 0
+
+
+VERBS = {"fit": cmd_fit, "validate": cmd_eval, "test": cmd_eval, "config": cmd_config,
+         "plugins": cmd_plugins, "data": cmd_data,
+         "sweep": cmd_sweep, "params": cmd_params}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    # `k=v` overrides may also come after options (`tho fit RUN --ckpt last trainer.max_epochs=9`)
+    stray = [a for a in extra if "=" not in a or a.startswith("-")]
+    if stray or (extra and not hasattr(args, "overrides")):
+        parser.error(f"unrecognized arguments: {' '.join(stray or extra)}")
+    if extra:
+        args.overrides = list(args.overrides) + extra
+    from .registry import ConfigError, RegistryError
+
+    try:
+        return VERBS[args.verb](args) or 0
+    except (ConfigError, RegistryError, FileNotFoundError) as exc:
+        print(f"tho {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

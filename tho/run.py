@@ -1,0 +1,166 @@
+"""Run directories: every `tho fit|validate|test` gets one, self-describing.
+
+A run directory holds::
+
+    config.yaml        the resolved, validated recipe (what `tho fit RUN_DIR` reloads)
+    overrides.txt      the k=v overrides of every invocation, one line each, with the verb
+    meta.json          git commit of the source tree, library versions, command line, host
+    checkpoints/       last.ckpt (also mid-epoch), best.ckpt
+    logs/              CSV logs (metrics.csv), wandb/ when enabled
+    test/              results.json, per_sequence.csv, per_category.csv, table.md
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import socket
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from .config import ConfigError, apply_overrides, from_container, load_recipe, to_yaml
+
+CONFIG_NAME = "config.yaml"
+
+
+@dataclass
+class RunContext:
+    cfg: DictConfig
+    run_dir: Path
+    existing: bool  # the directory existed before (resume / re-evaluate)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temp file + rename, so readers never see half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def is_run_dir(p: str | os.PathLike) -> bool:
+    return Path(p).is_dir() and (Path(p) / CONFIG_NAME).is_file()
+
+
+def _git_commit(src: Path) -> dict:
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(src), *args], capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+
+    try:
+        return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain"))}
+    except Exception:  # noqa: BLE001 -- not a checkout (installed wheel): record that
+        return {"commit": None, "dirty": None}
+
+
+def _versions() -> dict:
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for pkg in ("tho", "torch", "lightning", "torchmetrics", "omegaconf", "numpy", "transformers", "trimesh", "roma", "smplx"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def write_meta(run_dir: Path, verb: str, overrides: list[str]) -> None:
+    src = Path(__file__).resolve().parent.parent
+    meta_path = run_dir / "meta.json"
+    history = []
+    if meta_path.is_file():
+        try:
+            history = json.loads(meta_path.read_text()).get("invocations", [])
+        except json.JSONDecodeError:
+            history = []
+    history.append(
+        {
+            "verb": verb,
+            "argv": sys.argv,
+            "time": _dt.datetime.now().isoformat(timespec="seconds"),
+            "host": socket.gethostname(),
+            "git": _git_commit(src),
+            "versions": _versions(),
+        }
+    )
+    atomic_write_text(meta_path, json.dumps({"invocations": history}, indent=2) + "\n")
+    with open(run_dir / "overrides.txt", "a") as fh:
+        fh.write(f"{verb}\t{' '.join(overrides)}\n")
+
+
+ENV_RUN_DIR = "THO_RUN_DIR"  # set by rank 0 for the processes a DDP launcher starts after it
+
+
+def env_rank() -> int:
+    """Global rank from the launcher's environment (torchrun, SLURM, Lightning's launcher)."""
+    for key in ("RANK", "SLURM_PROCID", "LOCAL_RANK"):
+        if os.environ.get(key, "").isdigit():
+            return int(os.environ[key])
+    return 0
+
+
+def new_run_dir(cfg: DictConfig, recipe_path: Path) -> Path:
+    run = cfg.get("run") or {}
+    if run.get("dir"):
+        return Path(run["dir"])
+    if os.environ.get(ENV_RUN_DIR) and os.environ.get("LOCAL_RANK", "0") != "0":
+        return Path(os.environ[ENV_RUN_DIR])  # a DDP child process: the directory rank 0 chose
+    name = run.get("name") or recipe_path.stem
+    # every process of a multi-node job must agree on the directory: use the job's id when known
+    job = os.environ.get("SLURM_JOB_ID") or os.environ.get("TORCHELASTIC_RUN_ID", "").replace("none", "")
+    stamp = f"job-{job}" if job else _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    if job:
+        return Path(run.get("root") or "runs") / name / stamp
+    base = Path(run.get("root") or "runs") / name / stamp
+    cand, i = base, 1
+    while cand.exists():
+        cand = base.with_name(f"{stamp}-{i}")
+        i += 1
+    return cand
+
+
+def prepare(target: str | os.PathLike, overrides: list[str], verb: str, *, write: bool = True) -> RunContext:
+    """Resolve a recipe file or a run directory into a config and a run directory."""
+    target = Path(target)
+    if target.is_dir():
+        if not is_run_dir(target):
+            raise ConfigError(f"{target} is a directory without {CONFIG_NAME}: not a THO run directory")
+        tree = OmegaConf.to_container(OmegaConf.load(target / CONFIG_NAME), resolve=True)
+        tree = apply_overrides(tree, overrides)
+        cfg = from_container(tree)
+        ctx = RunContext(cfg, target, existing=True)
+    else:
+        cfg = load_recipe(target, overrides)
+        run_dir = new_run_dir(cfg, target)
+        ctx = RunContext(cfg, run_dir, existing=run_dir.exists() and is_run_dir(run_dir))
+    os.environ[ENV_RUN_DIR] = str(ctx.run_dir)
+    if write and env_rank() == 0:
+        ctx.run_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(ctx.run_dir / CONFIG_NAME, to_yaml(ctx.cfg))
+        write_meta(ctx.run_dir, verb, overrides)
+    return ctx
+
+
+def resolve_ckpt(spec: str | None, run_dir: Path | None) -> str | None:
+    """``last`` / ``best`` (inside the run directory) or a path; None = no checkpoint."""
+    if spec is None:
+        return None
+    if spec in ("last", "best"):
+        if run_dir is None:
+            raise ConfigError(f"--ckpt {spec} needs a run directory (give RUN_DIR, not a recipe)")
+        path = run_dir / "checkpoints" / f"{spec}.ckpt"
+        if not path.is_file():
+            have = sorted(p.name for p in (run_dir / "checkpoints").glob("*.ckpt")) if (run_dir / "checkpoints").is_dir() else []
+            raise ConfigError(f"--ckpt {spec}: {path} does not exist (checkpoints there: {have or 'none'})")
+        return str(path)
+    if not Path(spec).is_file():
+        raise ConfigError(f"--ckpt {spec}: no such checkpoint file")
+    return spec

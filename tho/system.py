@@ -1,0 +1,179 @@
+"""THOSystem: the LightningModule that trains and evaluates THO.
+
+It receives the whole recipe and builds its own children through the registry (body model,
+THONet with its backbone / spatial / temporal plugins), so a checkpoint is self-describing:
+``THOSystem.load_from_checkpoint(path)`` (and ``tho test --ckpt x.ckpt``) needs no recipe.
+
+Training: random clips (``data.clip_len`` frames), the supplementary's losses, AdamW with cosine
+decay to ``optim.lr_min``. Validation / test: one whole sequence per step, the field's metrics
+(:mod:`tho.metrics`) under the recipe's alignment protocol, frame-weighted over the split.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import lightning as L
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from . import registry
+from .config import OptimConfig, from_container, section
+from .geometry import apply_rigid
+from .losses import LossConfig, mesh_edges, tho_loss
+
+
+def _as_dict(recipe: Any) -> dict:
+    if isinstance(recipe, DictConfig):
+        return OmegaConf.to_container(recipe, resolve=True)
+    return dict(recipe)
+
+
+class THOSystem(L.LightningModule):
+    def __init__(self, recipe: dict):
+        super().__init__()
+        recipe = _as_dict(recipe)
+        self.save_hyperparameters({"recipe": recipe})
+        self.cfg = from_container(recipe, validate=True)
+        from .metrics import HOIMetrics, MetricsConfig
+        from .model.thonet import build_thonet
+
+        self.body_model = registry.build("body_model", self.cfg.body_model, path="body_model")
+        self.net = build_thonet(self.cfg.model, body_model=self.body_model, path="model")
+        self.loss_cfg = section(self.cfg, "loss", LossConfig)
+        self.optim_cfg = section(self.cfg, "optim", OptimConfig)
+        self.eval_cfg = section(self.cfg, "eval", MetricsConfig)
+        self.register_buffer("human_edges", mesh_edges(self.body_model.faces.long()), persistent=False)
+        self.val_metrics = HOIMetrics.from_config(self.eval_cfg)
+        self.test_metrics = HOIMetrics.from_config(self.eval_cfg)
+        self.test_results: dict | None = None
+
+    # ------------------------------------------------------------------ forward
+    def forward(self, batch: dict) -> dict:
+        return self.net(batch)
+
+    def meshes(self, batch: dict, out: dict) -> tuple[dict, dict | None]:
+        """Predicted (and, when the batch has GT, ground-truth) parameters and meshes."""
+        gender = batch["gender"]
+        ph = self.body_model(
+            out["pred_global_orient"], out["pred_body_pose"], out["pred_betas"], out["pred_transl"], gender
+        )
+        obj_v = batch["obj_verts"][:, None]  # [B, 1, Vo, 3]
+        pred = {
+            "global_orient": out["pred_global_orient"],
+            "body_pose": out["pred_body_pose"],
+            "betas": out["pred_betas"],
+            "transl": out["pred_transl"],
+            "obj_R": out["pred_obj_R"],
+            "obj_T": out["pred_obj_T"],
+            "verts_h": ph.vertices,
+            "joints": ph.joints,
+            "verts_o": apply_rigid(obj_v, out["pred_obj_R"], out["pred_obj_T"]),
+        }
+        if "gt_transl" not in batch:
+            return pred, None
+        with torch.no_grad():
+            gh = self.body_model(
+                batch["gt_global_orient"],
+                batch["gt_body_pose"],
+                batch["gt_betas"],
+                batch["gt_transl"],
+                gender,
+                hand_pose=batch.get("gt_hand_pose"),
+            )
+        gt = {
+            "global_orient": batch["gt_global_orient"],
+            "body_pose": batch["gt_body_pose"],
+            "betas": batch["gt_betas"],
+            "transl": batch["gt_transl"],
+            "obj_R": batch["gt_obj_R"],
+            "obj_T": batch["gt_obj_T"],
+            "verts_h": gh.vertices,
+            "joints": gh.joints,
+            "verts_o": apply_rigid(obj_v, batch["gt_obj_R"], batch["gt_obj_T"]),
+        }
+        return pred, gt
+
+    # ------------------------------------------------------------------ training
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        out = self(batch)
+        pred, gt = self.meshes(batch, out)
+        total, terms = tho_loss(pred, gt, batch["mask"], batch["obj_verts_mask"], self.human_edges, self.loss_cfg)
+        bs = batch["mask"].shape[0]
+        self.log("train/loss", total, prog_bar=True, batch_size=bs, sync_dist=False)
+        for k, v in terms.items():
+            self.log(f"train/{k}", v, batch_size=bs)
+        return total
+
+    # ------------------------------------------------------------------ evaluation
+    def _eval_step(self, batch: dict, metrics) -> dict:
+        out = self(batch)
+        pred, gt = self.meshes(batch, out)
+        if gt is None:
+            raise ValueError(f"sequence {batch['seq_name'][0]} has no ground truth; cannot evaluate")
+        faces_h = self.body_model.faces
+        for b in range(batch["mask"].shape[0]):
+            m = batch["mask"][b]
+            vo = batch["obj_verts_mask"][b]
+            fo = batch["obj_faces"][b][batch["obj_faces_mask"][b]]
+            metrics.update(
+                pred["verts_h"][b][m].float(),
+                gt["verts_h"][b][m].float(),
+                faces_h,
+                pred["verts_o"][b][m][:, vo].float(),
+                gt["verts_o"][b][m][:, vo].float(),
+                fo,
+                seq_name=batch["seq_name"][b],
+                category=batch["category"][b],
+            )
+        return out
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        self._eval_step(batch, self.val_metrics)
+
+    def on_validation_epoch_end(self) -> None:
+        values = self.val_metrics.compute()
+        for k, v in values.items():
+            self.log(f"val/{k}", v, sync_dist=False, prog_bar=k in ("cd_c", "v2v"))
+        self.val_metrics.reset()
+
+    def test_step(self, batch: dict, batch_idx: int) -> None:
+        self._eval_step(batch, self.test_metrics)
+
+    def on_test_epoch_end(self) -> None:
+        summary = self.test_metrics.compute()
+        self.test_results = {
+            "summary": {k: float(v) for k, v in summary.items()},
+            "per_sequence": self.test_metrics.per_sequence(),
+            "per_category": self.test_metrics.per_category(),
+        }
+        for k, v in summary.items():
+            self.log(f"test/{k}", v, sync_dist=False)
+        self.test_metrics.reset()
+
+    # ------------------------------------------------------------------ optimisation
+    def configure_optimizers(self):
+        params = [p for p in self.net.parameters() if p.requires_grad]
+        o = self.optim_cfg
+        opt = torch.optim.AdamW(params, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
+        total = max(int(self.trainer.estimated_stepping_batches), 1)
+        warm = o.warmup_steps
+        floor = o.lr_min / o.lr
+
+        def schedule(step: int) -> float:
+            if warm and step < warm:
+                return (step + 1) / warm
+            t = min(max(step - warm, 0) / max(total - warm, 1), 1.0)
+            return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * t))
+
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, schedule)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    # ------------------------------------------------------------------ frozen backbone
+    def train(self, mode: bool = True):
+        super().train(mode)
+        bb = getattr(self.net, "backbone", None)
+        if bb is not None and getattr(bb, "frozen", False):
+            bb.eval()  # frozen means eval mode too (no dropout / norm statistics updates)
+        return self

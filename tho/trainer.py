@@ -1,0 +1,78 @@
+"""Build the Lightning Trainer, loggers and datamodule of a run from its recipe."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import lightning as L
+from lightning.pytorch.callbacks import ModelCheckpoint
+from omegaconf import DictConfig
+
+from . import registry
+from .config import LoggingConfig, TrainerConfig, section
+
+MONITOR = "val/cd_c"
+
+
+def build_datamodule(cfg: DictConfig) -> L.LightningDataModule:
+    return registry.build("datamodule", cfg.data, path="data", body_model_cfg=cfg.body_model, seed=int(cfg.get("seed", 0)))
+
+
+def build_loggers(cfg: DictConfig, run_dir: Path) -> list:
+    from lightning.pytorch.loggers import CSVLogger
+
+    log_cfg = section(cfg, "logging", LoggingConfig)
+    loggers: list = []
+    if log_cfg.csv:
+        loggers.append(CSVLogger(save_dir=str(run_dir), name="logs", version=""))
+    if log_cfg.wandb.enabled:
+        from .wandb_logging import make_wandb_logger
+
+        loggers.append(make_wandb_logger(cfg, log_cfg.wandb, run_dir))
+    return loggers
+
+
+def build_trainer(cfg: DictConfig, run_dir: Path, *, for_eval: bool = False, **extra) -> L.Trainer:
+    t = section(cfg, "trainer", TrainerConfig)
+    ckpt_dir = run_dir / "checkpoints"
+    callbacks = []
+    if not for_eval:
+        # best.ckpt (lowest validation CD_c) and last.ckpt (every epoch end and, when asked, every
+        # `ckpt_every_n_steps` optimiser steps, so a killed run resumes mid-epoch)
+        callbacks.append(
+            ModelCheckpoint(dirpath=str(ckpt_dir), filename="best", monitor=MONITOR, mode="min", save_top_k=1,
+                            save_last=False, auto_insert_metric_name=False, enable_version_counter=False)
+        )
+        callbacks.append(
+            ModelCheckpoint(dirpath=str(ckpt_dir), save_top_k=0, save_last=True, enable_version_counter=False,
+                            every_n_train_steps=t.ckpt_every_n_steps or None)
+        )
+    if not for_eval:
+        from .data.resume import ResumeDataPosition
+
+        callbacks.append(ResumeDataPosition())
+    kwargs = dict(
+        default_root_dir=str(run_dir),
+        max_epochs=t.max_epochs,
+        max_steps=t.max_steps,
+        accelerator=t.accelerator,
+        devices=t.devices,
+        num_nodes=t.num_nodes,
+        strategy=t.strategy,
+        precision=t.precision,
+        gradient_clip_val=t.gradient_clip_val or None,
+        check_val_every_n_epoch=t.check_val_every_n_epoch,
+        log_every_n_steps=t.log_every_n_steps,
+        limit_train_batches=t.limit_train_batches,
+        limit_val_batches=t.limit_val_batches,
+        num_sanity_val_steps=t.num_sanity_val_steps,
+        deterministic=t.deterministic,
+        enable_progress_bar=t.enable_progress_bar and not os.environ.get("THO_NO_PROGRESS"),
+        callbacks=callbacks,
+        logger=build_loggers(cfg, run_dir) if not for_eval else False,
+        enable_checkpointing=not for_eval,
+        use_distributed_sampler=False,  # evaluation shards whole sequences itself (no padding)
+    )
+    kwargs.update(extra)
+    return L.Trainer(**kwargs)
