@@ -1,7 +1,7 @@
 # The demo: THO on the synthetic world, small enough for two CPU cores in minutes.
 # Same network and losses as full.yaml, scaled down: a stand-in ViT instead of DINOv3, the
-# oracle prior (ground truth + temporally correlated noise) instead of GVHMR, width 128,
-# 2 TIAT layers with window 16. The world is generated on first use (and cached).
+# oracle prior (ground truth + temporally correlated noise) instead of GVHMR, 96-pixel crops,
+# width 128, 2 TIAT layers with window 16, 6 epochs of 16 steps. The world is generated on first use (and cached).
 base: full.yaml
 
 paths:
@@ -25,14 +25,14 @@ data:
   height: 240
   batch_size: 4
   num_workers: 1
-  clip_len: 32
+  clip_len: 16
   object_tokens: 64
   train_clips_per_epoch: 64
-  val_sequences: 4
+  val_sequences: 2
   val_max_frames: 45
   crop:
     mode: interaction
-    size: 128
+    size: 96
     margin: 1.2
   human_prior:
     name: oracle
@@ -50,7 +50,7 @@ model:
     name: standin_vit
     patch_size: 8
     width: 96
-    depth: 3
+    depth: 2
     heads: 4
   spatial:
     name: scat
@@ -70,7 +70,8 @@ optim:
   warmup_steps: 20
 
 trainer:
-  max_epochs: 12
+  max_epochs: 6
+  check_val_every_n_epoch: 3
   accelerator: cpu
   devices: 1
   strategy: auto

@@ -49,6 +49,7 @@ def tiny_overrides(world: Path, run_dir: Path | None = None) -> list[str]:
         "model.temporal.window=4",
         "eval.num_samples=300",
         "trainer.max_epochs=2",
+        "trainer.check_val_every_n_epoch=1",
         "trainer.log_every_n_steps=1",
         "trainer.ckpt_every_n_steps=0",
         "trainer.enable_progress_bar=false",

@@ -66,7 +66,8 @@ def test_help_works_with_broken_plugin(plugin_env):
 
 
 @pytest.mark.parametrize("verb", [["fit"], ["validate"], ["test"], ["config"], ["plugins", "list"],
-                                  ["plugins", "doctor"], ["data", "synth"], ["data", "check"]])
+                                  ["plugins", "doctor"], ["data", "synth"], ["data", "check"], ["predict"],
+                                  ["cache", "build"], ["bench"], ["params"], ["sweep"]])
 def test_help_on_every_verb(verb):
     r = subprocess.run([sys.executable, "-m", "tho.cli", *verb, "--help"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "usage: tho" in r.stdout

@@ -7,7 +7,8 @@ BEHAVE/SMPL convention the mesh is ``LBS(pose, betas) + transl``: the root rotat
 shaped rest pelvis ``J0``, so the pelvis of the posed mesh sits at ``J0 + transl`` (no root
 re-centring).
 
-Rotations come in as matrices (``pose2rot=False``); the skinning itself is ``smplx.lbs.lbs``.
+Rotations come in as matrices; shape blending and joint regression use ``smplx.lbs``, the
+kinematic chain is :func:`kinematic_chain` (same maths, a faster backward).
 Each clip has one gender (an index into :data:`GENDERS`); the model holds the arrays of every
 gender it was built with and runs LBS once per gender present in a batch.
 
@@ -37,6 +38,32 @@ NUM_HAND_JOINTS = 30  # 15 per hand: left then right (MANO order)
 HAND_OFFSET: dict[str, int | None] = {"smpl": None, "smplh": 22, "smplx": 25}
 
 GenderLike = Any  # int index, gender name, or LongTensor of indices
+
+
+def kinematic_chain(rot: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Forward kinematics: ``rot [N, J, 3, 3]`` local rotations, ``joints [N, J, 3]`` rest joints
+    -> posed joints ``[N, J, 3]`` and the skinning transforms ``[N, J, 4, 4]`` (rest -> posed).
+
+    The same computation as ``smplx.lbs.batch_rigid_transform``, but the per-joint transforms are
+    taken with one ``unbind`` instead of 52 ``select`` calls, whose backward would allocate and
+    zero-fill the whole ``[N, J, 4, 4]`` tensor once per joint (3-4x slower training steps).
+    """
+    N, J = joints.shape[:2]
+    rel = torch.cat([joints[:, :1], joints[:, 1:] - joints[:, parents[1:]]], dim=1)
+    local = torch.cat([rot, rel[..., None]], dim=-1)  # [N, J, 3, 4]
+    bottom = local.new_tensor([0.0, 0.0, 0.0, 1.0]).expand(N, J, 1, 4)
+    local = torch.cat([local, bottom], dim=-2).unbind(1)  # J x [N, 4, 4]
+    par = parents.tolist()
+    chain = [local[0]]
+    for i in range(1, J):
+        chain.append(chain[par[i]] @ local[i])
+    world = torch.stack(chain, dim=1)  # [N, J, 4, 4]
+    posed = world[..., :3, 3]
+    # remove the rest-joint offset so the transforms act on rest-pose vertices
+    offset = (world[..., :3, :3] @ joints[..., None])[..., 0]
+    A = torch.cat([world[..., :3, :3], (posed - offset)[..., None]], dim=-1)
+    A = torch.cat([A, world[..., 3:, :]], dim=-2)
+    return posed, A
 
 
 @dataclass
@@ -278,17 +305,18 @@ class BodyModel(nn.Module):
         )
 
     def _lbs(self, s: int, betas: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return smplx.lbs.lbs(
-            betas,
-            pose.contiguous(),
-            self.v_templates[s],
-            self.shapedirs[s],
-            self.posedirs[s],
-            self.J_regressor[s],
-            self.parents,
-            self.lbs_weights[s],
-            pose2rot=False,
-        )
+        """LBS of model slot ``s``: ``betas [N, nb]``, ``pose [N, J, 3, 3]`` -> ``[N, V, 3]``, ``[N, J, 3]``."""
+        N = betas.shape[0]
+        v_shaped = self.v_templates[s] + smplx.lbs.blend_shapes(betas, self.shapedirs[s])
+        rest = smplx.lbs.vertices2joints(self.J_regressor[s], v_shaped)  # [N, J, 3]
+        eye = torch.eye(3, dtype=pose.dtype, device=pose.device)
+        pose_feature = (pose[:, 1:] - eye).reshape(N, -1)
+        v_posed = v_shaped + (pose_feature @ self.posedirs[s]).view(N, -1, 3)
+        posed_joints, A = kinematic_chain(pose, rest, self.parents)
+        W = self.lbs_weights[s]  # [V, J]
+        T = (W @ A.reshape(N, -1, 16)).view(N, -1, 4, 4)  # [N, V, 4, 4]
+        verts = (T[..., :3, :3] @ v_posed[..., None])[..., 0] + T[..., :3, 3]
+        return verts, posed_joints
 
     def rest_joints(self, betas: torch.Tensor, gender: GenderLike) -> torch.Tensor:
         """Joints of the shaped rest mesh: ``betas [..., num_betas]`` -> ``[..., J, 3]``.

@@ -73,6 +73,35 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("root")
     pc.add_argument("--dataset", choices=["behave", "intercap"], required=True)
     pc.add_argument("--split", default=None, help="split file to check against (optional)")
+    from .predict import add_predict_args
+
+    p = sub.add_parser("predict", help="run a trained model on a video and draw the result",
+                       description="Predict the human's SMPL sequence and the object's 6-DoF trajectory for a "
+                       "dataset sequence (--sequence) or a user's video (--frames/--masks/--object/--gvhmr); "
+                       "writes predictions.npz, optional meshes, an overlay video, a side view, the contact "
+                       "heatmap and trajectory plots.")
+    add_predict_args(p)
+
+    p = sub.add_parser("cache", help="backbone feature cache", description="Precompute the frozen backbone's "
+                       "features of every frame of a recipe's dataset (data.feature_cache).")
+    csub = p.add_subparsers(dest="cache_verb", metavar="build")
+    csub.required = True
+    pb = csub.add_parser("build", help="fill the feature cache of a recipe", description="Run the frozen backbone "
+                         "over all frames of all splits and store fp16 features under data.feature_cache.dir.")
+    pb.add_argument("target", metavar="RECIPE|RUN_DIR")
+    pb.add_argument("overrides", nargs="*", metavar="k=v")
+    pb.add_argument("--device", default=None, help="cpu, cuda, cuda:1 ... (default: cuda when available)")
+    pb.add_argument("--chunk", type=int, default=64, help="frames per backbone pass")
+
+    p = sub.add_parser("bench", help="speed / memory benchmark (and the streaming-lookahead study)",
+                       description="Per-module time, FPS, peak memory, head FLOPs and achieved FLOP/s against "
+                       "the measured matmul rate, fp32 and bf16, on a 1430-frame sequence by default; prints a "
+                       "table and writes JSON. `tho bench streaming --ckpt CKPT` measures the accuracy cost of "
+                       "smaller streaming lookaheads.")
+    from .bench import add_bench_args
+
+    add_bench_args(p)
+
     p = sub.add_parser("params", help="parameter count of THONet per component",
                        description="Build THONet from a recipe and print its parameter count per component "
                        "(backbone excluded and included). DINOv3 needs no weights for this: pass "
@@ -109,6 +138,7 @@ def cmd_fit(args) -> int:
     ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if ctx.existing else None)
     _seed(ctx.cfg)  # before anything is built
     dm = build_datamodule(ctx.cfg)
+    dm.prepare_data()  # e.g. generates the synthetic world, whose body-model files THOSystem reads
     model = THOSystem(ctx.cfg)
     trainer = build_trainer(ctx.cfg, ctx.run_dir)
     print(f"[tho] run directory: {ctx.run_dir}")
@@ -117,41 +147,43 @@ def cmd_fit(args) -> int:
 
 
 def _load_for_eval(args, verb: str):
+    """(recipe, datamodule, model, output dir) of `tho validate|test`."""
+    import torch
     from omegaconf import OmegaConf
 
     from . import run as runmod
-    from .config import from_container
+    from .config import apply_overrides, from_container
     from .system import THOSystem
+    from .trainer import build_datamodule
 
     if args.target is None:
         if not args.ckpt or args.ckpt in ("last", "best"):
             raise SystemExit(f"tho {verb}: give RECIPE|RUN_DIR, or --ckpt PATH to a checkpoint file")
         ckpt = runmod.resolve_ckpt(args.ckpt, None)
-        model = THOSystem.load_from_checkpoint(ckpt, map_location="cpu")
-        tree = OmegaConf.to_container(model.cfg, resolve=True)
-        if args.overrides:
-            from .config import apply_overrides
-
-            tree = apply_overrides(tree, args.overrides)
-        cfg = from_container(tree)
+        stored = torch.load(ckpt, map_location="cpu", weights_only=False).get("hyper_parameters", {}).get("recipe")
+        if stored is None:
+            raise SystemExit(f"tho {verb}: {ckpt} holds no THO recipe (not written by `tho fit`?)")
+        cfg = from_container(apply_overrides(stored, args.overrides))
         out = Path(args.out) if args.out else Path(ckpt).resolve().parent.parent / verb
-        return cfg, model, out
-    ctx = runmod.prepare(args.target, args.overrides, verb)
-    if args.ckpt is None:
-        raise SystemExit(f"tho {verb}: --ckpt last|best|PATH is required")
-    ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if runmod.is_run_dir(ctx.run_dir) else None)
-    model = THOSystem.load_from_checkpoint(ckpt, map_location="cpu", recipe=OmegaConf.to_container(ctx.cfg, resolve=True))
-    out = Path(args.out) if args.out else ctx.run_dir / verb
-    return ctx.cfg, model, out
+    else:
+        ctx = runmod.prepare(args.target, args.overrides, verb)
+        if args.ckpt is None:
+            raise SystemExit(f"tho {verb}: --ckpt last|best|PATH is required")
+        ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if runmod.is_run_dir(ctx.run_dir) else None)
+        cfg = ctx.cfg
+        out = Path(args.out) if args.out else ctx.run_dir / verb
+    _seed(cfg)
+    dm = build_datamodule(cfg)
+    dm.prepare_data()
+    model = THOSystem.load_from_checkpoint(ckpt, map_location="cpu", recipe=OmegaConf.to_container(cfg, resolve=True))
+    return cfg, dm, model, out
 
 
 def cmd_eval(args) -> int:
-    from .trainer import build_datamodule, build_trainer
+    from .trainer import build_trainer
 
     verb = args.verb
-    cfg, model, out = _load_for_eval(args, verb)
-    _seed(cfg)
-    dm = build_datamodule(cfg)
+    cfg, dm, model, out = _load_for_eval(args, verb)
     trainer = build_trainer(cfg, out, for_eval=True)
     if verb == "validate":
         metrics = trainer.validate(model, datamodule=dm)
@@ -163,8 +195,10 @@ def cmd_eval(args) -> int:
         from .evaluation import write_results
 
         res = model.test_results
+        name = (cfg.get("run") or {}).get("name") or "THO"
         table = write_results(out, res["summary"], res["per_sequence"], res["per_category"],
-                              meta={"ckpt": args.ckpt, "protocol": model.eval_cfg.protocol})
+                              meta={"ckpt": args.ckpt, "protocol": model.eval_cfg.protocol,
+                                    "method": name, "dataset": cfg.data.name})
         print(table)
         print(f"[tho] results written to {out}")
     return 0
@@ -218,6 +252,28 @@ def cmd_data(args) -> int:
     return report.exit_code
 
 
+def cmd_predict(args) -> int:
+    from .predict import run_predict
+
+    return run_predict(args)
+
+
+def cmd_cache(args) -> int:
+    from . import run as runmod
+    from .data.feature_cache import build_feature_cache
+
+    ctx = runmod.prepare(args.target, args.overrides, "cache", write=False)
+    path = build_feature_cache(ctx.cfg, device=args.device, chunk=args.chunk, progress=True)
+    print(f"[tho] feature cache: {path}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    return run_bench(args)
+
+
 def cmd_params(args) -> int:
     from . import registry
     from . import run as runmod
@@ -251,7 +307,8 @@ def cmd_sweep(args) -> int:
 
 VERBS = {"fit": cmd_fit, "validate": cmd_eval, "test": cmd_eval, "config": cmd_config,
          "plugins": cmd_plugins, "data": cmd_data,
-         "sweep": cmd_sweep, "params": cmd_params}
+         "sweep": cmd_sweep, "params": cmd_params,
+         "predict": cmd_predict, "cache": cmd_cache, "bench": cmd_bench}
 
 
 def main(argv: list[str] | None = None) -> int:

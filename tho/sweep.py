@@ -16,7 +16,8 @@ A sweep file::
     table:                        # layout of ablation_table.md (rows = trial names, like the paper)
       - {title: "Table 2: SCAT", rows: [wo_scat, w_or, full], columns: [cd_h, cd_o, cd_c, v2v]}
 
-Every trial runs ``tho fit`` then ``tho test --ckpt best`` in ``OUT/<trial>``. A killed sweep is
+Every trial runs ``tho fit`` then ``tho test --ckpt best`` (``last`` when the trial never
+validated) in ``OUT/<trial>``. A killed sweep is
 resumed by running the same command: finished trials (with ``test/results.json``) are skipped, a
 trial killed during training continues from its ``last.ckpt``. Afterwards the test results are
 collected into ``ablation_table.md`` / ``.csv`` and a bar chart ``ablation_table.png``.
@@ -125,7 +126,15 @@ def _trial_cmds(trial: Trial, run_dir: Path) -> list[list[str]]:
         fit = [*tho, "fit", str(run_dir), "--ckpt", "last"]  # killed mid-training: continue
     else:
         fit = [*tho, "fit", str(trial.recipe), f"run.dir={run_dir}", *trial.overrides]
-    return [fit, [*tho, "test", str(run_dir), "--ckpt", "best"]]
+    return [fit, [*tho, "test", str(run_dir), "--ckpt", BEST_OR_LAST]]
+
+
+BEST_OR_LAST = "@best-or-last@"  # resolved when the test starts: best.ckpt, or last.ckpt without validation
+
+
+def _resolve(cmd: list[str], run_dir: Path) -> list[str]:
+    ckpt = "best" if (run_dir / "checkpoints" / "best.ckpt").is_file() else "last"
+    return [ckpt if a == BEST_OR_LAST else a for a in cmd]
 
 
 def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = False, extra: list[str] = (),
@@ -169,10 +178,11 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
                 print(f"[sweep] {name} FAILED (exit {proc.returncode}); see {out / name / 'sweep.log'}")
                 continue
             if rest:
-                log.write(f"$ {' '.join(rest[0])}\n")
+                cmd = _resolve(rest[0], out / name)
+                log.write(f"$ {' '.join(cmd)}\n")
                 log.flush()
                 env = dict(os.environ, THO_NO_PROGRESS="1")
-                running[name] = (subprocess.Popen(rest[0], stdout=log, stderr=subprocess.STDOUT, env=env), rest[1:], log)
+                running[name] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env), rest[1:], log)
             else:
                 log.close()
                 del running[name]

@@ -17,7 +17,7 @@ Items are addressed by ``int`` (a whole sequence, for evaluation) or ``(sequence
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Union
+from typing import Any, Callable, Mapping, Optional, Union
 
 import cv2
 import numpy as np
@@ -29,11 +29,9 @@ from tho.geometry import crop_intrinsics, project
 from .body import pelvis_joints
 from .config import CropConfig
 from .crop import crop_box, crop_frame
+from .feature_cache import FeatureStore
 from .objects import ObjectCategory, ObjectTemplate
 from .record import SequenceRecord
-
-if TYPE_CHECKING:
-    from .feature_cache import FeatureStore
 
 PRIOR_KEYS = {"global_orient": (3, 3), "body_pose": (21, 3, 3), "betas": (10,), "transl": (3,)}
 Key = Union[int, tuple[int, int, int]]

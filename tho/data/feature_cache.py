@@ -35,7 +35,7 @@ import json
 import os
 import shutil
 from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import Any, Optional
 
 import numpy as np
 import torch
@@ -194,8 +194,9 @@ class FeatureStore:
     def __getstate__(self) -> dict:
         return {**self.__dict__, "_open": {}}  # memory maps do not travel to workers
 
-    def __contains__(self, name: str) -> bool:
-        return name in self._frames
+    def frame_ids(self, name: str) -> list[str]:
+        """The frames cached for sequence ``name``, in file order."""
+        return list(self._frames[name])
 
     def _array(self, name: str) -> tuple[np.ndarray, dict[str, int]]:
         if name not in self._open:

@@ -13,7 +13,8 @@ The backbone, spatial and temporal blocks are plugins (``model.backbone``, ``mod
 
 Per-frame work (backbone, encoder, spatial block, tokenizer) runs on the real frames only, in
 chunks of ``backbone_chunk`` frames, so a whole test sequence never holds more than one chunk of
-feature maps; the temporal block then sees the whole sequence at once. A batch may carry
+feature maps; the temporal block then sees the whole sequence at once (:mod:`tho.inference`
+runs sequences of any length, or a live stream, in bounded memory). A batch may carry
 precomputed feature maps (``features [B, T, C, h, w]``, a feature cache): the backbone is then
 skipped.
 """
@@ -77,6 +78,13 @@ def build_thonet(cfg_node: Mapping[str, Any], *, body_model: nn.Module, path: st
     return THONet(cfg, backbone=backbone, spatial=spatial, temporal=temporal, body_model=body_model)
 
 
+def _consecutive(frames: torch.Tensor) -> Optional[slice]:
+    """``frames`` (CPU indices) as a slice when they are consecutive (every chunk of an unpadded
+    sequence), so that the large per-frame arrays (crops, cached features) are viewed, not copied."""
+    first, last = int(frames[0]), int(frames[-1])
+    return slice(first, last + 1) if last - first + 1 == len(frames) else None
+
+
 def _get(batch: Mapping[str, Any], key: str, what: str) -> Any:
     if key not in batch:
         raise KeyError(f"THONet: the batch has no {key!r} ({what}); see docs/ARCHITECTURE.md, 'Batch'")
@@ -137,8 +145,8 @@ class THONet(nn.Module):
         return {"vertices": out.vertices if vertices is None else vertices, "joints": out.joints}
 
     # ------------------------------------------------------------------ per-frame stage
-    def _frame_features(self, batch: Mapping[str, Any], crops: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
-        """Feature maps ``[n, C, h, w]`` of the flat frame indices ``frames [n]``."""
+    def _frame_features(self, batch: Mapping[str, Any], crops: torch.Tensor, frames: torch.Tensor | slice) -> torch.Tensor:
+        """Feature maps ``[n, C, h, w]`` of the flat frames ``frames`` (indices ``[n]`` or a slice)."""
         if "features" in batch:
             feats = batch["features"]
             feats = feats.reshape(-1, *feats.shape[2:])[frames].float()
@@ -165,6 +173,29 @@ class THONet(nn.Module):
         parameters without the ``prior_`` prefix); computed by :meth:`prior_geometry` when
         None. ``return_attention`` adds ``hi_attention [B, T, N_o, N_h]`` (SCAT's HI weights,
         mean over heads; zeros on padded frames) when the spatial block has them.
+
+        The three stages are public for sequence-level inference (:mod:`tho.inference`):
+        :meth:`encode_frames` (per frame), the temporal block, :meth:`decode` (per frame).
+        """
+        per_frame = self.encode_frames(batch, prior, return_attention=return_attention)
+        f_hat = self.temporal(per_frame["tokens"], per_frame["mask"])  # [B, T, D]
+        return self.decode(f_hat, per_frame)
+
+    def encode_frames(
+        self,
+        batch: Mapping[str, Any],
+        prior: Optional[Mapping[str, torch.Tensor]] = None,
+        *,
+        return_attention: bool = False,
+    ) -> dict[str, torch.Tensor]:
+        """The per-frame stage (backbone, vertex encoder, spatial block, tokenizer; Sec. 3.2-3.4)
+        of every frame of ``batch`` (arguments as :meth:`forward`).
+
+        Returns ``tokens [B, T, D]`` (``f^token_t``), the object initialisation ``init_obj_R
+        [B, T, 3, 3]`` and ``init_obj_T [B, T, 3]``, the prior parameters the human head corrects
+        (``prior_global_orient``, ``prior_body_pose``, ``prior_betas``, ``prior_transl``), the
+        padding ``mask [B, T]`` and, with ``return_attention``, ``hi_attention``. No frame
+        depends on another here, so a sequence may be encoded in any split into frame chunks.
         """
         crops = _get(batch, "crops", "uint8 [B, T, 5, S, S] RGB + human mask + object mask")
         B, T = crops.shape[:2]
@@ -178,14 +209,24 @@ class THONet(nn.Module):
             for k in ("global_orient", "body_pose", "betas", "transl")
         }
         tokens, init_R, init_T, attention = self._frame_tokens(batch, prior, params, mask, return_attention)
-
-        f_hat = self.temporal(tokens, mask)  # [B, T, D]
-        human = self.human_head(f_hat, params["global_orient"], params["body_pose"], params["betas"], params["transl"])
-        obj = self.object_head(f_hat, init_R, init_T)
-        out = {f"pred_{k}": v for k, v in {**human, **obj}.items()}
-        out["init_obj_R"], out["init_obj_T"] = init_R, init_T
+        out = {"tokens": tokens, "init_obj_R": init_R, "init_obj_T": init_T, "mask": mask}
+        out.update({f"prior_{k}": v for k, v in params.items()})
         if attention is not None:
             out["hi_attention"] = attention
+        return out
+
+    def decode(self, f_hat: torch.Tensor, per_frame: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The heads (Sec. 3.4, "Parameter Regression"): temporally refined tokens ``f_hat
+        [B, T, D]`` and the :meth:`encode_frames` dict of the same frames -> THONet outputs."""
+        human = self.human_head(
+            f_hat, per_frame["prior_global_orient"], per_frame["prior_body_pose"], per_frame["prior_betas"],
+            per_frame["prior_transl"],
+        )
+        obj = self.object_head(f_hat, per_frame["init_obj_R"], per_frame["init_obj_T"])
+        out = {f"pred_{k}": v for k, v in {**human, **obj}.items()}
+        out["init_obj_R"], out["init_obj_T"] = per_frame["init_obj_R"], per_frame["init_obj_T"]
+        if "hi_attention" in per_frame:
+            out["hi_attention"] = per_frame["hi_attention"]
         return out
 
     def _frame_tokens(
@@ -226,16 +267,19 @@ class THONet(nn.Module):
             ctx_f = flat(global_context(joints[:, :, 0], box, image_size[:, None].expand(B, T, 2)))
 
         real = mask.reshape(-1).nonzero().squeeze(1)  # flat indices of the real frames
+        real_cpu = real.cpu()
         record = return_attention and hasattr(self.spatial, "record_attention")
         tokens, init_R, init_T, attention = [], [], [], []
         if record:
             self.spatial.record_attention = True
         try:
-            for frames in real.split(self.cfg.backbone_chunk):
-                feats = self._frame_features(batch, crops_f, frames)
+            for frames, on_cpu in zip(real.split(self.cfg.backbone_chunk), real_cpu.split(self.cfg.backbone_chunk)):
+                rows = _consecutive(on_cpu)
+                rows = frames if rows is None else rows  # for the large arrays: a view when possible
+                feats = self._frame_features(batch, crops_f, rows)
                 enc = self.encoder(
                     feats,
-                    crops_f[frames, 4:5].float() / 255.0,
+                    crops_f[rows, 4:5].float() / 255.0,
                     K_f[frames],
                     verts_f[frames],
                     joints_f[frames],

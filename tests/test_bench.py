@@ -1,0 +1,110 @@
+"""`tho bench`: the speed benchmark end to end on a few frames of the demo sizes, and its parts."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from tho import bench
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny CPU workloads run faster (and steadier on a shared machine) on one thread."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture
+def small_matmul(monkeypatch):
+    """The machine's matmul rate from small matrices: the benchmark's logic, a test's time."""
+    measure = bench.matmul_rate
+    monkeypatch.setattr(bench, "matmul_rate", lambda device, dtype: measure(device, dtype, n=256, repeats=2))
+
+
+def test_speed_benchmark_end_to_end(tmp_path, capsys, small_matmul):
+    out = tmp_path / "speed.json"
+    argv = ["--config", "demo", "--frames", "8", "--precision", "fp32", "bf16", "--chunk", "4", "--threads", "1",
+            "--in-process", "--device", "cpu", "--out", str(out)]
+    assert bench.main_bench(argv) == 0
+    report = json.loads(out.read_text())
+    assert not list(tmp_path.glob(".*tmp*"))  # written through a temp file + rename
+    fp32, bf16 = report["runs"]
+    assert (fp32["precision"], bf16["precision"], fp32["frames"], fp32["hop"]) == ("fp32", "bf16", 8, 256)
+    for run in (fp32, bf16):
+        modules = run["modules"]
+        assert list(modules) == list(bench.MODULE_ROWS)
+        for row in modules.values():
+            assert row["seconds"] > 0 and row["fps"] == pytest.approx(8 / row["seconds"])
+        assert run["whole"]["seconds"] == pytest.approx(sum(r["seconds"] for r in modules.values()))
+        parts = run["head_parts_seconds"]
+        assert sum(parts.values()) == pytest.approx(modules["THO head"]["seconds"])
+        assert all(parts[p] > 0 for p in bench.HEAD_PARTS)
+        flops = run["head_flops"]
+        assert flops["total"] >= sum(flops["parts"].values()) > 0
+        # the demo's TIAT on 8 frames (< its window): 2 layers x (24 n D^2 + 4 n^2 D), D = 128
+        n, D = 8, 128
+        assert flops["parts"]["temporal"] == 2 * (24 * n * D**2 + 4 * n**2 * D)
+        achieved = flops["total"] / modules["THO head"]["seconds"]
+        assert run["head_fraction_of_matmul"] == pytest.approx(achieved / run["matmul_flops_per_s"])
+        assert run["peak_memory"]["bytes"] > 100 * 2**20 and "VmHWM" in run["peak_memory"]["kind"]
+    assert bf16["head_flops"]["total"] == fp32["head_flops"]["total"]
+    printed = capsys.readouterr().out
+    assert "== demo | bf16 | 8 frames | cpu" in printed and "THO head" in printed and "% of the fp32 matmul" in printed
+
+
+def test_skips_and_bad_options(tmp_path, capsys, small_matmul):
+    out = tmp_path / "skip.json"
+    argv = ["--frames", "4", "--precision", "fp32", "--chunk", "4", "--in-process", "--device", "cpu",
+            "--skip", "backbone,flops,prior", "--out", str(out)]
+    assert bench.main_bench(argv) == 0
+    run = json.loads(out.read_text())["runs"][0]
+    assert run["modules"]["backbone"]["seconds"] is None and run["modules"]["prior loading"]["fps"] is None
+    assert run["whole"]["excludes"] == ["prior loading", "backbone"] and "head_flops" not in run
+    assert "(skipped)" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="not a stage"):
+        bench.main_bench(["--skip", "head", "--in-process"])
+    with pytest.raises(SystemExit, match="checkpoint file"):
+        bench.main_bench(["streaming", "--ckpt", str(tmp_path / "missing.ckpt")])
+
+
+def test_length_ratios_and_table():
+    def run(frames, seconds, peak):
+        return {"config": "demo", "precision": "fp32", "frames": frames, "whole": {"seconds": seconds, "fps": 1.0,
+                "excludes": []}, "peak_memory": {"bytes": peak, "kind": "x"}, "machine": {"device": "cpu", "cpu": "c",
+                "threads": 2}, "modules": {m: {"seconds": 1.0, "fps": frames} for m in bench.MODULE_ROWS},
+                "head_parts_seconds": {"encoder": 1.0}, "matmul_flops_per_s": 1e9}
+
+    results = [run(1430, 10.0, 1000), run(14300, 105.0, 1100)]
+    ratios = bench.length_ratios(results)
+    assert ratios == {"demo/fp32 14300 vs 1430 frames: time ratio": 10.5,
+                      "demo/fp32 14300 vs 1430 frames: peak memory ratio": 1.1}
+    table = bench.format_table(results)
+    assert "14300 vs 1430 frames: time ratio: 10.500" in table and "head FLOPs skipped" in table
+
+
+def test_machine_measurements():
+    rate = bench.matmul_rate(torch.device("cpu"), torch.float32, n=256, repeats=2)
+    assert 1e8 < rate < 1e14
+    memory = bench.PeakMemory(torch.device("cpu"))
+    memory.start()
+    before = memory.peak()["bytes"]
+    block = np.ones(64 * 2**20 // 8)  # 64 MiB, touched
+    assert memory.peak()["bytes"] >= before + 60 * 2**20
+    del block
+
+
+def test_gvhmr_result_round_trip(tmp_path):
+    K = bench.camera((640, 480))
+    assert K[0, 0] == pytest.approx(800.0) and K[0, 2] == 320.0
+    bench.write_gvhmr_result(tmp_path / "bench" / "hmr4d_results.pt", 5, K)
+    body = bench.synthetic_body_model()
+    prior = bench.load_prior(tmp_path, "bench", 5, K, (640, 480), body)
+    assert prior["global_orient"].shape == (5, 3, 3) and prior["body_pose"].shape == (5, 21, 3, 3)
+    assert np.all(prior["transl"][:, 2] > 2.5)  # in front of the camera
+    assert body.num_vertices == 6890 and body.num_joints == 52

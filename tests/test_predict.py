@@ -1,0 +1,183 @@
+"""`tho predict` end to end on a tiny synthetic world with a tiny (untrained) checkpoint, CPU."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import imageio.v2 as imageio
+import lightning as L
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from conftest import DEMO, TINY_WORLD, tiny_overrides
+
+from tho import registry
+from tho.body_model import gender_index
+from tho.config import load_recipe
+from tho.geometry import np_axis_angle_to_matrix
+from tho.predict import add_predict_args, run_predict
+from tho.predict.writers import NPZ_KEYS, STAGING
+from tho.system import THOSystem
+from tho.vis import video as video_module
+from tho.vis.raster import concat_meshes, rasterize
+from tho.vis.video import VideoWriter
+
+PICTURES = ("overlay.mp4", "side_view.mp4", "contact_heatmap.png", "trajectories.png")
+
+
+@pytest.fixture(scope="module")
+def world(tiny_world) -> Path:
+    return tiny_world
+
+
+@pytest.fixture(scope="module")
+def sequence(world) -> str:
+    """A test-split sequence of the world (Date03)."""
+    return json.loads((world / "split.json").read_text())["test"][-1]
+
+
+@pytest.fixture(scope="module")
+def ckpt(world, tmp_path_factory) -> Path:
+    """The tiny demo THOSystem saved in Lightning's checkpoint format, with non-zero output layers
+    (as after training) so that its predictions differ from the prior."""
+    torch.manual_seed(0)
+    system = THOSystem(load_recipe(DEMO, tiny_overrides(world)))
+    for mlp in (system.net.human_head.mlp, system.net.object_head.mlp):
+        torch.nn.init.normal_(mlp.last.weight, std=0.05)
+    trainer = L.Trainer(accelerator="cpu", logger=False, enable_progress_bar=False, enable_model_summary=False)
+    trainer.strategy.connect(system)
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.ckpt"
+    trainer.save_checkpoint(path)
+    return path
+
+
+def predict(*argv: str) -> int:
+    parser = argparse.ArgumentParser()
+    add_predict_args(parser)
+    return run_predict(parser.parse_args(["--workers", "0", *argv, "--quiet"]))
+
+
+def video_frames(path: Path) -> list[np.ndarray]:
+    with imageio.get_reader(path) as reader:
+        return [frame for frame in reader]
+
+
+def body_model(world: Path):
+    return registry.build("body_model", {"name": "smplh", "model_dir": str(world / "body_models")}).eval()
+
+
+def meshes_from_npz(npz, world: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Human and object vertices ``[T, V, 3]`` rebuilt from the saved parameters alone."""
+    T = len(npz["frame_ids"])
+    params = [
+        np_axis_angle_to_matrix(npz["global_orient"]),
+        np_axis_angle_to_matrix(npz["body_pose"].reshape(T, 21, 3)),
+        npz["betas"],
+        npz["transl"],
+    ]
+    with torch.no_grad():
+        out = body_model(world)(*(torch.from_numpy(p)[None] for p in params), torch.tensor([gender_index(str(npz["gender"]))]))
+    obj = npz["obj_template_verts"][None] @ npz["obj_R"].transpose(0, 2, 1) + npz["obj_T"][:, None]
+    return out.vertices[0].numpy(), obj
+
+
+def test_predict_a_synthetic_sequence_end_to_end(world, ckpt, sequence, tmp_path):
+    out = tmp_path / "out"
+    assert predict("--ckpt", str(ckpt), "--sequence", sequence, "--out", str(out), "--meshes", "ply", "--vertices") == 0
+    assert not (out / STAGING).exists()
+
+    npz = np.load(out / "predictions.npz")
+    T = len(npz["frame_ids"])
+    assert T >= 8 and npz["global_orient"].shape == (T, 3) and npz["body_pose"].shape == (T, 63)
+    assert npz["obj_R"].shape == (T, 3, 3) and npz["contact"].shape == (T, len(npz["human_token_indices"]))
+    assert np.abs(npz["transl"] - npz["prior_transl"]).max() > 1e-4  # the network did move the prior
+    description = json.loads((out / "predictions.json").read_text())
+    assert set(description["keys"]) == set(npz.files) <= set(NPZ_KEYS)
+    assert description["frames"] == T and description["inputs"]["human_prior"] == "oracle"
+
+    # the npz parameters, through the body model and the template, give the meshes that were saved
+    human, obj = meshes_from_npz(npz, world)
+    for t in (0, T - 1):
+        ply_h = trimesh.load(out / "meshes" / f"{t:06d}_human.ply", process=False)
+        ply_o = trimesh.load(out / "meshes" / f"{t:06d}_object.ply", process=False)
+        np.testing.assert_allclose(ply_h.vertices, human[t], atol=1e-4)
+        np.testing.assert_allclose(ply_o.vertices, obj[t], atol=1e-5)
+        np.testing.assert_allclose(npz["vertices"][t], human[t], atol=1e-4)
+    assert len(list((out / "meshes").glob("*.ply"))) == 2 * T
+
+    # ... and the ones drawn over the frames: the overlay changed the frame where they project
+    overlay, side = video_frames(out / "overlay.mp4"), video_frames(out / "side_view.mp4")
+    assert len(overlay) == len(side) == T and overlay[0].shape == (TINY_WORLD['height'], TINY_WORLD['width'], 3)
+    frame = cv2.cvtColor(cv2.imread(str(world / "sequences" / sequence / str(npz["frame_ids"][0]) / "k1.color.jpg")),
+                         cv2.COLOR_BGR2RGB)
+    verts, faces, _ = concat_meshes([(human[0], ply_h.faces), (obj[0], npz["obj_template_faces"])])
+    drawn = rasterize(verts, faces, npz["K"], TINY_WORLD["width"], TINY_WORLD["height"]).face_index >= 0
+    change = np.abs(overlay[0].astype(float) - frame).mean(axis=2)
+    assert drawn.sum() > 50 and change[drawn].mean() > 5 * change[~drawn].mean()
+
+    for name in ("contact_heatmap.png", "trajectories.png"):
+        image = cv2.imread(str(out / name))
+        assert image is not None and image.shape[0] > 100 and image.std() > 1
+
+
+def test_predict_a_user_video(world, ckpt, sequence, tmp_path):
+    """An mp4, masks in human/ and object/ folders numbered from 0, a category template, GVHMR."""
+    folders = sorted(p for p in (world / "sequences" / sequence).iterdir() if p.is_dir())
+    (tmp_path / "masks" / "human").mkdir(parents=True)
+    (tmp_path / "masks" / "object").mkdir()
+    with VideoWriter(tmp_path / "clip.mp4", 30) as video:
+        for i, f in enumerate(folders):
+            video.write(cv2.cvtColor(cv2.imread(str(f / "k1.color.jpg")), cv2.COLOR_BGR2RGB))
+            shutil.copy(f / "k1.person_mask.png", tmp_path / "masks" / "human" / f"{i}.png")
+            shutil.copy(f / "k1.obj_rend_mask.png", tmp_path / "masks" / "object" / f"{i:04d}.png")
+    out = tmp_path / "out"
+    common = ("--ckpt", str(ckpt), "--frames", str(tmp_path / "clip.mp4"), "--masks", str(tmp_path / "masks"),
+              "--object", "chairwood", "--data-root", str(world),
+              "--gvhmr", str(world / "gvhmr" / sequence / "hmr4d_results.pt"), "--out", str(out))
+    assert predict(*common, "--no-video", "--meshes", "glb", "--intrinsics", "200,201,80,60", "--workers", "1") == 0
+    npz = np.load(out / "predictions.npz")
+    assert list(npz["frame_ids"]) == [f"{i:06d}" for i in range(len(folders))]  # every frame of the video
+    np.testing.assert_allclose(npz["K"], [[200, 0, 80], [0, 201, 60], [0, 0, 1]])
+    assert str(npz["gender"]) == "neutral" and "vertices" not in npz.files
+    assert not any((out / name).exists() for name in ("overlay.mp4", "side_view.mp4"))
+    assert (out / "contact_heatmap.png").is_file() and (out / "trajectories.png").is_file()
+    glb = trimesh.load(out / "meshes" / "000000_object.glb", force="mesh", process=False)
+    assert len(glb.vertices) == len(npz["obj_template_verts"])
+
+    # without --intrinsics: the camera GVHMR used (its K_fullimg); a new run replaces the old files
+    assert predict(*common, "--no-video") == 0
+    gvhmr = torch.load(world / "gvhmr" / sequence / "hmr4d_results.pt", weights_only=False)
+    np.testing.assert_allclose(np.load(out / "predictions.npz")["K"], gvhmr["K_fullimg"][0].numpy(), rtol=1e-5)
+    assert not (out / "meshes" / "000000_object.glb").exists()
+
+
+def test_a_killed_run_leaves_only_whole_files(ckpt, sequence, tmp_path, monkeypatch):
+    write = VideoWriter.write
+
+    def dies_after_three_frames(self, frame):
+        if self.frames == 3:
+            raise KeyboardInterrupt("killed")
+        write(self, frame)
+
+    monkeypatch.setattr(video_module.VideoWriter, "write", dies_after_three_frames)
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        predict("--ckpt", str(ckpt), "--sequence", sequence, "--out", str(out))
+    assert sorted(p.name for p in out.iterdir()) == ["predictions.json", "predictions.npz"]
+    assert len(np.load(out / "predictions.npz")["transl"]) >= 8
+
+
+def test_bad_inputs_fail_with_a_clear_message(ckpt, sequence, tmp_path, capsys):
+    assert predict("--ckpt", str(ckpt), "--frames", str(tmp_path), "--out", str(tmp_path / "o")) == 2
+    assert "--frames needs --masks, --object, --gvhmr" in capsys.readouterr().err
+    typo = sequence[:-2] + sequence[-1]
+    assert predict("--ckpt", str(ckpt), "--sequence", typo, "--out", str(tmp_path / "o")) == 2
+    assert f"Did you mean '{sequence}'" in capsys.readouterr().err
+    assert predict("--ckpt", str(tmp_path / "none.ckpt"), "--sequence", "x", "--out", str(tmp_path / "o")) == 2
+    assert "no such checkpoint" in capsys.readouterr().err

@@ -1,0 +1,66 @@
+"""Shaded human and object meshes, over an input frame (the overlay) or a plain background.
+
+All meshes of a picture are rasterised together (:func:`tho.vis.raster.concat_meshes`) so that
+the human occludes the object and the other way round exactly where they should.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .raster import composite, concat_meshes, rasterize, shade
+
+HUMAN_COLOR = (0.62, 0.74, 0.94)  # light blue
+OBJECT_COLOR = (0.96, 0.63, 0.30)  # orange
+BACKGROUND = (0.93, 0.93, 0.92)  # the side view's backdrop
+
+
+@dataclass
+class Mesh:
+    """One mesh in the camera frame: ``verts [V, 3]`` (metres, OpenCV axes), ``faces [F, 3]`` and
+    ``colors``: one RGB triple for the whole mesh or per-vertex ``[V, 3]``, in [0, 1]."""
+
+    verts: np.ndarray
+    faces: np.ndarray
+    colors: Sequence[float] | np.ndarray = HUMAN_COLOR
+
+    def vertex_colors(self) -> np.ndarray:
+        colors = np.asarray(self.colors, dtype=np.float32)
+        if colors.shape == (3,):
+            return np.broadcast_to(colors, (len(self.verts), 3))
+        if colors.shape != (len(self.verts), 3):
+            raise ValueError(f"mesh colours must be [3] or [{len(self.verts)}, 3], got {colors.shape}")
+        return colors
+
+
+def render_meshes(
+    meshes: Sequence[Mesh],
+    K: np.ndarray,
+    width: int,
+    height: int,
+    *,
+    background: Optional[np.ndarray] = None,
+    alpha: float = 1.0,
+) -> np.ndarray:
+    """Lambert-shaded ``meshes`` seen through ``K [3, 3]`` -> uint8 RGB ``[height, width, 3]``.
+
+    ``background``: uint8 RGB ``[height, width, 3]`` (an input frame) or None for
+    :data:`BACKGROUND`; the meshes cover it with opacity ``alpha``.
+    """
+    if background is None:
+        bg = np.broadcast_to(np.asarray(BACKGROUND, np.float32), (height, width, 3))
+    else:
+        if background.shape != (height, width, 3):
+            raise ValueError(f"background must be [{height}, {width}, 3], got {background.shape}")
+        bg = background.astype(np.float32) / 255.0
+    if not meshes:
+        return np.round(bg * 255).astype(np.uint8)
+    verts, faces, _ = concat_meshes([(m.verts, m.faces) for m in meshes])
+    colors = np.concatenate([m.vertex_colors() for m in meshes])
+    frags = rasterize(verts, faces, K, width, height)
+    rgb = shade(frags, verts, faces, colors)
+    out = composite(bg, rgb, (frags.face_index >= 0) * np.float32(alpha))
+    return np.round(np.clip(out, 0.0, 1.0) * 255).astype(np.uint8)
