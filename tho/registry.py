@@ -179,6 +179,13 @@ def _import_source(module: str, source: str) -> bool:
     try:
         importlib.import_module(module)
         _state.imported.add(module)
+        # plugins of this module imported directly before (e.g. `import tho_plugins.temporal`)
+        # were registered as "direct import": they come from this entry point all the same
+        for reg in _state.registries.values():
+            for name, e in list(reg._entries.items()):
+                mod = getattr(e.obj, "__module__", "") or ""
+                if e.source == "direct import" and (mod == module or mod.startswith(module + ".")):
+                    reg._entries[name] = dataclasses.replace(e, source=source)
         return True
     except Exception as exc:  # noqa: BLE001 -- a broken plugin must never break the CLI
         _state.failures.append(
