@@ -120,7 +120,10 @@ class THONet(nn.Module):
         self.temporal = temporal
         self.human_head = HumanHead(cfg.dim, cfg.heads)
         self.object_head = ObjectHead(cfg.dim, cfg.heads)
-        template = body_model.v_template("neutral")
+        # the token choice only needs the mesh topology: the neutral template when the model has
+        # one, else its first gender (the official SMPL-H release is male / female only)
+        genders = tuple(getattr(body_model, "genders", ("neutral",)))
+        template = body_model.v_template("neutral" if "neutral" in genders else genders[0])
         if cfg.n_human_tokens > template.shape[0]:
             raise ConfigError(
                 f"model.n_human_tokens={cfg.n_human_tokens} exceeds the body model's {template.shape[0]} vertices"
