@@ -150,7 +150,8 @@ def test_streaming_at_full_lookahead_equals_offline(temporal):
     seq = make_sequence(T, seed=3)
     stream = StreamingTHO(net, return_attention=True)
     la = stream.lookahead
-    assert stream.exact and la == full_lookahead(net.temporal) == net.temporal.receptive_field + (temporal != "rope_local")
+    sliding = temporal == "ape_sliding"  # its last window depends on the length: one frame more
+    assert stream.exact and la == full_lookahead(net.temporal) == net.temporal.receptive_field + sliding
     out, arrival = stream_all(stream, seq)
     assert_same(out, offline(net, seq))
     # frame t comes out exactly when frame t + lookahead has been pushed (the rest at flush)

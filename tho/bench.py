@@ -17,8 +17,9 @@ timed on its own:
 
 Also reported: the head's FLOPs (``torch.utils.flop_counter.FlopCounterMode``, one extra pass),
 its achieved FLOP/s as a fraction of the machine's matmul rate measured in the same run (the
-best of many large matmuls of the same dtype, before and after the timed run), and the peak memory of the inference phase:
-``torch.cuda.max_memory_allocated`` on CUDA; on CPU the process's peak resident set (``VmHWM``,
+best of many large matmuls of the same dtype, before and after the timed run), and the peak
+memory of the inference phase: ``torch.cuda.max_memory_allocated`` on CUDA; on CPU the
+process's peak resident set (``VmHWM``,
 reset through ``/proc/self/clear_refs`` when inference starts), each measurement in a fresh
 subprocess so that no run inherits another's allocator state. fp32 and bf16 (autocast; the
 DINOv3 backbone runs in the same precision) on CPU here and on CUDA when present. A table is
@@ -45,8 +46,7 @@ import time
 from pathlib import Path
 from typing import Any, Iterator, Optional
 
-import numpy as np
-import torch
+# numpy and torch are imported where they are used: `tho --help` builds this parser without them
 
 RECIPES = Path(__file__).resolve().parent.parent / "recipes"
 CONFIGS = {"demo": "demo.yaml", "full": "full.yaml"}
@@ -69,7 +69,8 @@ def load_setup(config: str, recipe: Optional[str], precision: str) -> dict[str, 
 
     path = Path(recipe) if recipe else RECIPES / CONFIGS[config]
     if not path.is_file():
-        raise FileNotFoundError(f"benchmark recipe {path} does not exist (--recipe PATH or --config {'|'.join(CONFIGS)})")
+        choices = "|".join(CONFIGS)
+        raise FileNotFoundError(f"benchmark recipe {path} does not exist (--recipe PATH or --config {choices})")
     cfg = OmegaConf.to_container(load_recipe(path, validate=False), resolve=True)
     model = cfg["model"]
     if model.get("backbone", {}).get("name") == "dinov3":
@@ -100,23 +101,27 @@ def synthetic_body_model() -> torch.nn.Module:
     return BodyModel({"neutral": _synthetic_body_arrays()}, model_type="smplh")
 
 
-class CachedFeatures(torch.nn.Module):
+def cached_features(out_channels: int, stride: int) -> "torch.nn.Module":
     """The backbone of a run that skips it: THONet reads ``features [B, T, C, h, w]`` from the
     batch (its feature-cache path), so the backbone's weights never take memory."""
+    from torch import nn
 
-    frozen = True
+    class CachedFeatures(nn.Module):
+        frozen = True
 
-    def __init__(self, out_channels: int, stride: int):
-        super().__init__()
-        self.out_channels, self.stride = out_channels, stride
+        def forward(self, rgb):
+            raise RuntimeError("the backbone is skipped in this benchmark: batches must carry 'features'")
 
-    def forward(self, rgb: torch.Tensor) -> torch.Tensor:
-        raise RuntimeError("the backbone is skipped in this benchmark: batches must carry 'features'")
+    module = CachedFeatures()
+    module.out_channels, module.stride = out_channels, stride
+    return module
 
 
 def build_net(model_node: dict, body_model: torch.nn.Module, *, skip_backbone: bool) -> torch.nn.Module:
     """THONet of ``model_node``; with ``skip_backbone`` its backbone is only sized (on the meta
-    device) and replaced by :class:`CachedFeatures`."""
+    device) and replaced by :func:`cached_features`."""
+    import torch
+
     from tho import registry
     from tho.model import THONet, build_thonet, validate_model_config
 
@@ -127,7 +132,7 @@ def build_net(model_node: dict, body_model: torch.nn.Module, *, skip_backbone: b
         sized = registry.build("backbone", cfg.backbone, path="model.backbone")
     return THONet(
         cfg,
-        backbone=CachedFeatures(int(sized.out_channels), int(sized.stride)),
+        backbone=cached_features(int(sized.out_channels), int(sized.stride)),
         spatial=registry.build("spatial", cfg.spatial, path="model.spatial", dim=cfg.dim),
         temporal=registry.build("temporal", cfg.temporal, path="model.temporal", dim=cfg.dim),
         body_model=body_model,
@@ -135,6 +140,8 @@ def build_net(model_node: dict, body_model: torch.nn.Module, *, skip_backbone: b
 
 
 def resolve_device(name: str) -> torch.device:
+    import torch
+
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name == "cuda" and not torch.cuda.is_available():
@@ -143,15 +150,21 @@ def resolve_device(name: str) -> torch.device:
 
 
 def _sync(device: torch.device) -> None:
+    import torch
+
     if device.type == "cuda":
         torch.cuda.synchronize(device)
 
 
 # --------------------------------------------------------------------------- machine
-def matmul_rate(device: torch.device, dtype: torch.dtype, n: Optional[int] = None, repeats: Optional[int] = None) -> float:
+def matmul_rate(
+    device: torch.device, dtype: torch.dtype, n: Optional[int] = None, repeats: Optional[int] = None
+) -> float:
     """Best FLOP/s of an ``n x n @ n x n`` matmul in ``dtype`` (``2 n^3`` FLOPs) after a warm-up:
     the machine's attainable rate. Many short repeats on a CPU, where other processes share the
     cores: the best of them is the rate of a quiet moment."""
+    import torch
+
     n = n or (8192 if device.type == "cuda" else 2048)
     repeats = repeats or (5 if device.type == "cuda" else 10)
     a = torch.randn(n, n, device=device).to(dtype)
@@ -168,6 +181,8 @@ def matmul_rate(device: torch.device, dtype: torch.dtype, n: Optional[int] = Non
 
 
 def machine_info(device: torch.device) -> dict[str, Any]:
+    import torch
+
     info = {"device": str(device), "torch": torch.__version__, "threads": torch.get_num_threads(),
             "cpu": platform.processor() or platform.machine()}
     with contextlib.suppress(OSError):  # a shared machine's other work slows every figure down
@@ -190,6 +205,8 @@ class PeakMemory:
         self.device = device
 
     def start(self) -> None:
+        import torch
+
         if self.device.type == "cuda":
             torch.cuda.reset_peak_memory_stats(self.device)
             return
@@ -197,6 +214,8 @@ class PeakMemory:
             Path("/proc/self/clear_refs").write_text("5")
 
     def peak(self) -> dict[str, Any]:
+        import torch
+
         if self.device.type == "cuda":
             return {"bytes": int(torch.cuda.max_memory_allocated(self.device)), "kind": "cuda max_memory_allocated"}
         try:
@@ -212,6 +231,8 @@ class PeakMemory:
 # --------------------------------------------------------------------------- synthetic inputs
 def camera(image_size: tuple[int, int]) -> np.ndarray:
     """GVHMR's default intrinsics: focal = image diagonal, principal point at the centre."""
+    import numpy as np
+
     W, H = image_size
     f = float(np.hypot(W, H))
     return np.array([[f, 0.0, W / 2], [0.0, f, H / 2], [0.0, 0.0, 1.0]], dtype=np.float32)
@@ -219,6 +240,9 @@ def camera(image_size: tuple[int, int]) -> np.ndarray:
 
 def write_gvhmr_result(path: Path, frames: int, K: np.ndarray, seed: int = 0) -> None:
     """A plausible static-camera GVHMR result: a person 3 m away, upright, swaying and moving."""
+    import numpy as np
+    import torch
+
     rng = np.random.default_rng(seed)
     t = np.arange(frames, dtype=np.float32)[:, None] / 30.0
     body_pose = 0.15 * np.sin(t * rng.uniform(0.5, 2.0, 63) + rng.uniform(0, 6.3, 63))
@@ -238,6 +262,8 @@ def write_gvhmr_result(path: Path, frames: int, K: np.ndarray, seed: int = 0) ->
 def load_prior(results_dir: Path, video: str, frames: int, K: np.ndarray, image_size: tuple[int, int],
                body_model: torch.nn.Module) -> dict[str, np.ndarray]:
     """The ``gvhmr`` prior plugin on a record of the whole video: what a real run reads."""
+    import numpy as np
+
     from tho.data.record import SequenceRecord
     from tho.registry import build
 
@@ -262,6 +288,9 @@ class FrameSource:
     def __init__(self, prior: dict[str, np.ndarray], K: np.ndarray, image_size: tuple[int, int], crop_size: int,
                  object_tokens: int, chunk: int, device: torch.device, *, crop: bool = True,
                  features: Optional[tuple[int, int]] = None, frames: Optional[int] = None, seed: int = 0):
+        import numpy as np
+        import torch
+
         from tho.data.config import CropConfig
 
         self.prior, self.K, self.image_size, self.S = prior, K, image_size, crop_size
@@ -291,6 +320,9 @@ class FrameSource:
         }
 
     def _crops(self, start: int, stop: int) -> tuple[torch.Tensor, np.ndarray]:
+        import numpy as np
+        import torch
+
         from tho.data.crop import crop_box, crop_frame
         from tho.geometry import project
 
@@ -308,6 +340,8 @@ class FrameSource:
         return torch.from_numpy(crops), boxes
 
     def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
+        import torch
+
         from tho.geometry import crop_intrinsics
 
         dev = self.device
@@ -364,6 +398,8 @@ class ModuleClock:
 
 
 def _autocast(device: torch.device, precision: str):
+    import torch
+
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
@@ -389,6 +425,7 @@ def run_stream(net: torch.nn.Module, source, *, hop: int, device: torch.device, 
 def head_flops(net: torch.nn.Module, source, *, hop: int, device: torch.device, precision: str) -> dict:
     """FLOPs of the THO head over ``source`` (backbone skipped by ``source``'s features, body
     model subtracted), per head part; CPU attention kernels counted like the CUDA ones."""
+    import torch
     from torch.utils.flop_counter import FlopCounterMode, sdpa_flop_count
 
     def cpu_sdpa(q, k, v, *args, out_shape=None, **kwargs):
@@ -407,6 +444,8 @@ def head_flops(net: torch.nn.Module, source, *, hop: int, device: torch.device, 
 def bench_once(config: str, recipe: Optional[str], precision: str, frames: int, *, device: torch.device,
                chunk: int, hop: Optional[int], skip: tuple[str, ...], seed: int = 0) -> dict[str, Any]:
     """All figures of one (configuration, precision, length) in this process."""
+    import torch
+
     from tho.inference import default_hop
 
     setup = load_setup(config, recipe, precision)
@@ -489,8 +528,8 @@ def format_table(results: list[dict[str, Any]]) -> str:
     for r in results:
         m = r["machine"]
         load = f", load {m['load_average_1min']:.1f}" if "load_average_1min" in m else ""
-        lines.append(f"== {r['config']} | {r['precision']} | {r['frames']} frames | {m['device']} ({m.get('gpu', m['cpu'])}, "
-                     f"{m['threads']} threads{load})")
+        where = f"{m['device']} ({m.get('gpu', m['cpu'])}, {m['threads']} threads{load})"
+        lines.append(f"== {r['config']} | {r['precision']} | {r['frames']} frames | {where}")
         lines.append(f"{'module':<16}{'seconds':>10}{'FPS':>12}")
         for name in MODULE_ROWS:
             v = r["modules"][name]
@@ -543,7 +582,8 @@ def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("mode", nargs="?", choices=("speed", "streaming"), default="speed",
                         help="speed/memory benchmark (default) or the streaming-lookahead accuracy study")
     parser.add_argument("--config", choices=sorted(CONFIGS), default="demo",
-                        help="demo: recipes/demo.yaml sizes; full: the paper's (DINOv3 ViT-L/16 random weights, 512 crops)")
+                        help="demo: recipes/demo.yaml's sizes; full: the paper's (DINOv3 ViT-L/16 with random "
+                        "weights, 512 crops)")
     parser.add_argument("--recipe", default=None, help="benchmark this recipe's model instead of --config's")
     parser.add_argument("--frames", type=int, nargs="+", default=[PAPER_FRAMES],
                         help=f"sequence length(s); several give time/memory ratios (default {PAPER_FRAMES})")
@@ -589,6 +629,8 @@ def _measure_in_subprocess(args: argparse.Namespace, precision: str, frames: int
 
 
 def run_speed(args: argparse.Namespace) -> int:
+    import torch
+
     skip = _skips(args.skip)
     device = resolve_device(args.device)
     if args.threads:

@@ -25,9 +25,11 @@ class RotaryEmbedding(nn.Module):
         self.register_buffer("inv_freq", inv_freq.float(), persistent=False)
 
     def forward(self, positions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        angles = positions.float()[:, None] * self.inv_freq[None, :]  # [T, head_dim / 2]
+        # float64: in float32, t * f is off by up to ulp(t f) / 2 (5e-4 rad at t = 14300), so scores
+        # would drift with absolute time; relative time only is then exact to float32 rounding
+        angles = positions.double()[:, None] * self.inv_freq.double()[None, :]  # [T, head_dim / 2]
         angles = torch.cat([angles, angles], dim=-1)  # [T, head_dim]
-        return angles.cos(), angles.sin()
+        return angles.cos().float(), angles.sin().float()
 
 
 def rotate_half(x: torch.Tensor) -> torch.Tensor:
