@@ -282,7 +282,8 @@ def _join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
 
 
-def _to_plain(node: Any) -> Any:
+def to_plain(node: Any) -> Any:
+    """A recipe node (OmegaConf container) as plain Python containers, resolved; others unchanged."""
     try:
         from omegaconf import DictConfig, ListConfig, OmegaConf
 
@@ -387,7 +388,7 @@ def _coerce(value: Any, hint: Any, path: str) -> Any:
 
 
 def node_name(node: Any, kind: str, path: str) -> str:
-    node = _to_plain(node)
+    node = to_plain(node)
     if isinstance(node, str):
         return node
     if not isinstance(node, Mapping) or "name" not in node:
@@ -397,7 +398,7 @@ def node_name(node: Any, kind: str, path: str) -> str:
 
 def validate(kind: str, node: Any, path: str = "") -> Any:
     """Return the typed config for ``node`` (a mapping with ``name``, or just a name string)."""
-    node = _to_plain(node)
+    node = to_plain(node)
     name = node_name(node, kind, path)
     entry = get(kind, name)
     values = {} if isinstance(node, str) else {k: v for k, v in node.items() if k != "name"}

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from tho import registry
+from tho.registry import to_plain
 
 from .config import DataConfig
 from .dataset import ClipDataset
@@ -36,17 +37,6 @@ from .resume import SkippableBatchSampler
 from .sampler import RandomClipSampler
 
 Split = Literal["train", "test"]
-
-
-def _plain(node: Any) -> Any:
-    try:
-        from omegaconf import DictConfig, OmegaConf
-
-        if isinstance(node, DictConfig):
-            return OmegaConf.to_container(node, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return node
 
 
 def _init_worker(worker_id: int) -> None:
@@ -75,7 +65,7 @@ class THODataModule(L.LightningDataModule):
     def __init__(self, cfg: DataConfig, *, body_model_cfg: Any, seed: int = 0):
         super().__init__()
         self.cfg = cfg
-        self.body_model_cfg = _plain(body_model_cfg)
+        self.body_model_cfg = to_plain(body_model_cfg)
         self.seed = seed
         self._records: dict[str, list[SequenceRecord]] = {}
         self._datasets: dict[str, ClipDataset] = {}
@@ -102,7 +92,7 @@ class THODataModule(L.LightningDataModule):
     def category(self, name: str) -> ObjectCategory:
         """The :class:`ObjectCategory` registered as ``name``, with ``data.objects.<name>`` overrides."""
         if name not in self._categories:
-            overrides = dict(_plain(self.cfg.objects).get(name, {}))
+            overrides = dict(to_plain(self.cfg.objects).get(name, {}))
             self._categories[name] = registry.build("object", {"name": name, **overrides}, path=f"data.objects.{name}")
         return self._categories[name]
 
