@@ -130,3 +130,12 @@ def test_wandb_offline_logs_without_network(tiny_world, tmp_path):
     data = records[0].read_bytes()
     # the resolved recipe and the loss terms are in the offline record (synced later with `wandb sync`)
     assert b"rope_local" in data and b"train/verts_o" in data
+    # one validation -> one overlay clip: on disk and in the offline run's media
+    clips = sorted((run / "logs" / "val_clips").glob("step*.mp4"))
+    assert len(clips) == 1 and not list((run / "logs" / "val_clips").glob(".*"))
+    import imageio.v3 as iio
+
+    frames = iio.imread(clips[0])
+    assert frames.shape == (8, 64, 128, 3)  # val_max_frames x crop size x (GT | prediction)
+    media = list(runs[0].rglob("files/media/videos/val/overlay_*.mp4"))
+    assert len(media) == 1 and b"val/overlay" in data

@@ -106,3 +106,28 @@ def test_video_round_trip(tmp_path):
     assert abs(back[3].mean() - 120) < 4
     with pytest.raises(ValueError, match="even width and height"), VideoWriter(tmp_path / "odd.mp4", 30) as video:
         video.write(np.zeros((23, 32, 3), np.uint8))
+
+
+def test_overlay_clip_draws_gt_and_prediction_where_they_project():
+    from tho.vis.clip import overlay_clip
+
+    S, T = 48, 3
+    crops = np.zeros((T, 5, S, S), np.uint8)
+    crops[:, :3] = 40
+    K = np.tile(np.array([[60.0, 0, S / 2 - 0.5], [0, 60.0, S / 2 - 0.5], [0, 0, 1]]), (T, 1, 1))
+    box = trimesh.creation.box((0.2, 0.2, 0.2))
+    v, f = np.asarray(box.vertices), np.asarray(box.faces)
+    gt_h = np.stack([v + [0.0, 0.0, 2.0]] * T)
+    pred_h = np.stack([v + [0.4, 0.0, 2.0]] * T)  # shifted right by 12 px
+    far = np.stack([v + [0.0, 0.0, 50.0]] * T)  # the object, tiny and far
+    clip = overlay_clip(crops, K, f, f, pred_h, far, gt_h, far)
+    assert clip.shape == (T, S, 2 * S, 3) and clip.dtype == np.uint8
+    gt_px = project(K[0], gt_h[0].mean(0, keepdims=True))[0].round().astype(int)
+    pred_px = project(K[0], pred_h[0].mean(0, keepdims=True))[0].round().astype(int)
+    left, right = clip[0, :, :S], clip[0, :, S:]
+    assert (left[gt_px[1], gt_px[0]] != 40).any() and (right[pred_px[1], pred_px[0]] != 40).any()
+    assert (left[pred_px[1], pred_px[0] + 3] == 40).all()  # the GT box is not drawn there
+    only_pred = overlay_clip(crops, K, f, f, pred_h, far)
+    np.testing.assert_array_equal(only_pred, clip[:, :, S:])
+    with pytest.raises(ValueError, match="crops must be uint8"):
+        overlay_clip(crops.astype(np.float32), K, f, f, pred_h, far)

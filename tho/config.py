@@ -82,7 +82,9 @@ class WandbConfig:
     project: str = "tho"
     entity: str = ""
     mode: Literal["offline", "online", "disabled"] = "offline"
-    log_video: bool = True
+    log_video: bool = True  # a short overlay clip of a validation sequence after each validation
+    video_frames: int = 32
+    video_fps: float = 10.0
 
 
 @dataclass

@@ -127,10 +127,11 @@ class THOSystem(L.LightningModule):
                 seq_name=batch["seq_name"][b],
                 category=batch["category"][b],
             )
-        return out
+        return {"pred": pred, "gt": gt}
 
-    def validation_step(self, batch: dict, batch_idx: int) -> None:
-        self._eval_step(batch, self.val_metrics)
+    def validation_step(self, batch: dict, batch_idx: int) -> dict:
+        # the meshes are returned (not kept) for callbacks such as the validation overlay clip
+        return self._eval_step(batch, self.val_metrics)
 
     def on_validation_epoch_end(self) -> None:
         values = self.val_metrics.compute()

@@ -52,6 +52,11 @@ def build_trainer(cfg: DictConfig, run_dir: Path, *, for_eval: bool = False, **e
         from .data.resume import ResumeDataPosition
 
         callbacks.append(ResumeDataPosition())
+        wb = section(cfg, "logging", LoggingConfig).wandb
+        if wb.enabled and wb.log_video:
+            from .val_clip import ValidationClip
+
+            callbacks.append(ValidationClip(run_dir, frames=wb.video_frames, fps=wb.video_fps))
     kwargs = dict(
         default_root_dir=str(run_dir),
         max_epochs=t.max_epochs,

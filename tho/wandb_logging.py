@@ -39,3 +39,4 @@ def make_wandb_logger(cfg: DictConfig, wcfg, run_dir: Path):
         log_model=False,
     )
     return logger
+
