@@ -58,6 +58,16 @@ def test_overrides_parse_yaml_values(tmp_path):
         apply_overrides({}, ["novalue"])
 
 
+def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
+    # YAML 1.1 reads `1e-4` as a string; recipes and overrides read it as the number users mean
+    r = _w(tmp_path / "a.yaml", "optim: {lr: 1e-4, lr_min: 1.0e-6, weight_decay: '1e-2'}\n")
+    cfg = load_recipe(r, ["optim.warmup_steps=10", "optim.betas=[9e-1, 0.999]"], validate=False)
+    assert cfg.optim.lr == 1e-4 and isinstance(cfg.optim.lr, float) and cfg.optim.lr_min == 1e-6
+    assert cfg.optim.weight_decay == "1e-2"  # quoted: still a string
+    assert list(cfg.optim.betas) == [0.9, 0.999]
+    assert load_recipe(r, ["optim.lr=4e-4"], validate=False).optim.lr == 4e-4
+
+
 def test_env_interpolation(tmp_path, monkeypatch):
     monkeypatch.setenv("THO_TEST_ASSETS", "/somewhere/models")
     r = _w(tmp_path / "a.yaml", "paths: {body_models: '${oc.env:THO_TEST_ASSETS,/default}', unset: '${oc.env:THO_NOPE_X,/fallback}'}\n")

@@ -290,12 +290,11 @@ def cmd_params(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    import yaml
-
+    from .config import yaml_load
     from .sweep import collect, run_sweep
 
     path = Path(args.sweep)
-    name = (yaml.safe_load(path.read_text()) or {}).get("name", path.stem) if path.is_file() else path.stem
+    name = (yaml_load(path.read_text()) or {}).get("name", path.stem) if path.is_file() else path.stem
     out = Path(args.out) if args.out else Path("runs") / "sweeps" / (f"{name}-demo" if args.demo else name)
     if args.collect:
         collect(path, out)

@@ -17,6 +17,7 @@ own (unweighted) so that it can be logged; the weights come from the recipe's ``
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import torch
@@ -65,8 +66,26 @@ def masked_norm_l1(x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
 
 
 def edge_lengths(verts: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
-    """``verts [..., V, 3]``, ``edges [E, 2]`` -> ``[..., E]``."""
-    return (verts[..., edges[:, 0], :] - verts[..., edges[:, 1], :]).norm(dim=-1)
+    """``verts [..., V, 3]``, ``edges [E, 2]`` -> ``[..., E]``.
+
+    The edge vectors are ``D @ verts`` with the sparse incidence matrix ``D [E, V]`` (+1, -1 per
+    row): the same numbers as gathering both end points, at half the cost on CPU, because the
+    backward pass is a sparse product instead of a scattered index_put over ~20k x 2 indices.
+    """
+    *lead, V, _ = verts.shape
+    E = edges.shape[0]
+    dtype = verts.dtype if verts.dtype in (torch.float32, torch.float64) else torch.float32
+    with warnings.catch_warnings():  # "sparse CSR support is in beta": products like this one are stable
+        warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
+        D = torch.sparse_csr_tensor(
+            torch.arange(0, 2 * E + 1, 2, device=verts.device),
+            edges.reshape(-1).to(verts.device),
+            torch.tensor([1.0, -1.0], dtype=dtype, device=verts.device).repeat(E),
+            (E, V),
+            check_invariants=False,  # valid by construction
+        )
+    x = verts.to(dtype).movedim(-2, 0).reshape(V, -1)  # [V, prod(lead) * 3]
+    return (D @ x).reshape(E, *lead, 3).norm(dim=-1).movedim(0, -1)
 
 
 def mesh_edges(faces: torch.Tensor) -> torch.Tensor:

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import yaml
 
-from .config import ConfigError
+from .config import ConfigError, yaml_load
 from .run import atomic_write_text
 
 METRIC_LABELS = {"cd_h": "CD_h", "cd_o": "CD_o", "cd_c": "CD_c", "v2v": "V2V", "acc_h": "Acc_h", "acc_o": "Acc_o"}
@@ -55,7 +55,7 @@ class Trial:
 def _read(path: Path) -> dict:
     if not path.is_file():
         raise ConfigError(f"sweep file not found: {path}")
-    data = yaml.safe_load(path.read_text()) or {}
+    data = yaml_load(path.read_text()) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a sweep file must be a mapping")
     unknown = set(data) - {"name", "trials", "grid", "overrides", "demo", "table"}
@@ -66,7 +66,7 @@ def _read(path: Path) -> dict:
 
 def _demo_recipe(trial_recipe: Path, demo_base: Path, work: Path) -> Path:
     """A recipe = demo base + the trial recipe's own keys (its delta over its own base)."""
-    delta = yaml.safe_load(trial_recipe.read_text()) or {}
+    delta = yaml_load(trial_recipe.read_text()) or {}
     # the trial's own keys are its ablation; where it runs (run dir) is the sweep's business
     delta.pop("base", None)
     delta.pop("run", None)
