@@ -62,3 +62,17 @@ def test_validate_and_resume_verbs(fitted):
     assert "val/cd_c" in r.stdout
     bad = run_tho("test", str(run), "--ckpt", "nonexistent.ckpt", check=False)
     assert bad.returncode == 2 and "no such checkpoint" in bad.stderr
+
+
+def test_untrained_baseline_is_the_prior_whatever_the_seed(tiny_world, tmp_path):
+    # zero-initialised output layers: the untrained network returns the prior and the object at the
+    # prior pelvis, so the baseline that `make demo`'s figures compare against depends on no seed
+    res = []
+    for seed in (0, 1):
+        out = tmp_path / f"u{seed}"
+        r = run_tho("test", str(DEMO), *tiny_overrides(tiny_world, tmp_path / f"run{seed}"), f"seed={seed}",
+                    "--ckpt", "untrained", "--out", str(out))
+        assert "CD_c" in r.stdout
+        res.append(json.loads((out / "results.json").read_text()))
+    assert res[0]["summary"] == pytest.approx(res[1]["summary"], rel=1e-5)
+    assert res[0]["meta"]["ckpt"] == "untrained"

@@ -37,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(verb, help=f"evaluate on the {what}",
                            description=f"Evaluate a checkpoint on the {what}. With --ckpt PATH and no recipe, "
                            "the recipe stored in the checkpoint is used.")
-        _add_run_args(p, "last|best|PATH (required)", target_required=False)
+        _add_run_args(p, "last|best|PATH (required); `untrained`: the freshly initialised network of the "
+                      "recipe (the starting point of `tho fit` with the same seed)", target_required=False)
         p.add_argument("--out", default=None, help="where to write results (default RUN_DIR/<verb>)")
 
     p = sub.add_parser("config", help="print the resolved recipe", description="Load, inherit, override and "
@@ -168,7 +169,13 @@ def _load_for_eval(args, verb: str):
     else:
         ctx = runmod.prepare(args.target, args.overrides, verb)
         if args.ckpt is None:
-            raise SystemExit(f"tho {verb}: --ckpt last|best|PATH is required")
+            raise SystemExit(f"tho {verb}: --ckpt last|best|untrained|PATH is required")
+        if args.ckpt == "untrained":  # the baseline: the network `tho fit` starts from (same seed)
+            out = Path(args.out) if args.out else ctx.run_dir / f"{verb}_untrained"
+            _seed(ctx.cfg)
+            dm = build_datamodule(ctx.cfg)
+            dm.prepare_data()
+            return ctx.cfg, dm, THOSystem(ctx.cfg), out
         ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if runmod.is_run_dir(ctx.run_dir) else None)
         cfg = ctx.cfg
         out = Path(args.out) if args.out else ctx.run_dir / verb

@@ -151,6 +151,10 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
     queue = list(todo)
     failed: list[str] = []
     start = time.time()
+    env = dict(os.environ, THO_NO_PROGRESS="1")
+    if max_parallel > 1 and "OMP_NUM_THREADS" not in env:
+        # parallel trials share the cores instead of each taking all of them (oversubscription)
+        env["OMP_NUM_THREADS"] = str(max(1, (os.cpu_count() or 1) // max_parallel))
 
     def launch(t: Trial, cmds: list[list[str]]) -> None:
         run_dir = out / t.name
@@ -158,7 +162,6 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
         log = open(run_dir / "sweep.log", "a")
         log.write(f"$ {' '.join(cmds[0])}\n")
         log.flush()
-        env = dict(os.environ, THO_NO_PROGRESS="1")
         running[t.name] = (subprocess.Popen(cmds[0], stdout=log, stderr=subprocess.STDOUT, env=env), cmds[1:], log)
 
     while queue or running:
@@ -181,7 +184,6 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
                 cmd = _resolve(rest[0], out / name)
                 log.write(f"$ {' '.join(cmd)}\n")
                 log.flush()
-                env = dict(os.environ, THO_NO_PROGRESS="1")
                 running[name] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env), rest[1:], log)
             else:
                 log.close()
