@@ -21,6 +21,7 @@ $(VENV)/.installed: pyproject.toml setup.py
 
 demo: install
 	$(BIN)/tho fit recipes/demo.yaml run.dir=$(DEMO_DIR)
+	$(BIN)/tho test $(DEMO_DIR) --ckpt untrained   # the baseline: the network fit started from
 	$(BIN)/tho test $(DEMO_DIR) --ckpt best
 
 test: install
