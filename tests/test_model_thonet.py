@@ -226,3 +226,22 @@ def test_recipe_validation_and_state_dict():
     assert net.human_token_indices[0] == 0 and len(set(net.human_token_indices.tolist())) == 12
     with pytest.raises(KeyError, match="K_crop"):
         net({k: v for k, v in make_batch().items() if k != "K_crop"})
+
+
+def test_human_tokens_come_from_the_first_gender_without_a_neutral_model():
+    # the official SMPL-H release is male / female only: the token choice needs only the topology
+    from tho.model.token_sampling import human_token_indices
+
+    class GenderedBody(FakeBodyModel):
+        genders = ("male", "female")
+
+        def v_template(self, gender: str) -> torch.Tensor:
+            assert gender in self.genders, gender
+            return self.template * (1.0 if gender == "male" else 1.1)
+
+    torch.manual_seed(0)
+    net = build_thonet(tiny_node(), body_model=GenderedBody())
+    expected = human_token_indices(GenderedBody().v_template("male"), 12)
+    torch.testing.assert_close(net.human_token_indices, expected)
+    with pytest.raises(ConfigError, match="exceeds the body model's 40 vertices"):
+        build_thonet(tiny_node(n_human_tokens=41), body_model=GenderedBody())
