@@ -56,6 +56,16 @@ def test_test_writes_tables_and_checkpoint_alone_suffices(fitted, tmp_path):
     assert res2["summary"] == pytest.approx(res["summary"], rel=1e-6)
 
 
+def test_evaluating_with_overrides_leaves_the_run_recipe_alone(fitted, tmp_path):
+    run, _ = fitted
+    before = (run / "config.yaml").read_bytes()
+    n = len(json.loads((run / "meta.json").read_text())["invocations"])
+    run_tho("test", str(run), "eval.num_samples=123", "--ckpt", "last", "--out", str(tmp_path / "t"))
+    assert (run / "config.yaml").read_bytes() == before
+    meta = json.loads((run / "meta.json").read_text())["invocations"]
+    assert len(meta) == n + 1 and meta[-1]["verb"] == "test" and "eval.num_samples=123" in meta[-1]["argv"]
+
+
 def test_validate_and_resume_verbs(fitted):
     run, _ = fitted
     r = run_tho("validate", str(run), "--ckpt", "last")

@@ -144,7 +144,10 @@ def prepare(target: str | os.PathLike, overrides: list[str], verb: str, *, write
     os.environ[ENV_RUN_DIR] = str(ctx.run_dir)
     if write and env_rank() == 0:
         ctx.run_dir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(ctx.run_dir / CONFIG_NAME, to_yaml(ctx.cfg))
+        # the run's recipe is what trained it: evaluating with overrides (`tho test RUN
+        # eval.num_samples=...`) records them in meta.json / overrides.txt but never rewrites it
+        if verb == "fit" or not ctx.existing:
+            atomic_write_text(ctx.run_dir / CONFIG_NAME, to_yaml(ctx.cfg))
         write_meta(ctx.run_dir, verb, overrides)
     return ctx
 
