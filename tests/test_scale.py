@@ -139,3 +139,21 @@ def test_wandb_offline_logs_without_network(tiny_world, tmp_path):
     assert frames.shape == (8, 64, 128, 3)  # val_max_frames x crop size x (GT | prediction)
     media = list(runs[0].rglob("files/media/videos/val/overlay_*.mp4"))
     assert len(media) == 1 and b"val/overlay" in data
+
+
+def test_the_ablation_sweep_at_demo_scale_is_the_demo_plus_each_ablation(tmp_path):
+    from tho.config import load_recipe
+    from tho.sweep import expand
+
+    trials = expand(REPO / "recipes/sweeps/ablations.yaml", demo=True, extra=[], work=tmp_path)
+    cfgs = {t.name: load_recipe(t.recipe, t.overrides) for t in trials}
+    assert sorted(cfgs) == sorted(["full", "wo_scat", "w_or", "wo_tiat", "wo_rope", "wo_glmd", "wo_fg"])
+    demo = load_recipe(DEMO)
+    # the full model at demo scale is the demo recipe itself (full.yaml is demo.yaml's base)
+    assert cfgs["full"] == demo
+    for name, cfg in cfgs.items():
+        assert cfg.data.name == "synthetic" and cfg.model.dim == demo.model.dim, name
+        assert cfg.trainer.max_epochs == demo.trainer.max_epochs and cfg.model.backbone.name == "standin_vit", name
+    assert cfgs["wo_scat"].model.spatial.name == "none" and cfgs["w_or"].model.spatial.name == "or_only"
+    assert cfgs["wo_tiat"].model.temporal.name == "none" and cfgs["wo_rope"].model.temporal.name == "ape_sliding"
+    assert cfgs["wo_glmd"].data.crop.mode == "full_frame" and cfgs["wo_fg"].model.use_global_token is False

@@ -65,8 +65,17 @@ def _read(path: Path) -> dict:
 
 
 def _demo_recipe(trial_recipe: Path, demo_base: Path, work: Path) -> Path:
-    """A recipe = demo base + the trial recipe's own keys (its delta over its own base)."""
-    delta = yaml_load(trial_recipe.read_text()) or {}
+    """A recipe = demo base + the trial recipe's own keys (its delta over its own base).
+
+    A trial whose recipe is the demo base's own base (``full.yaml`` for ``demo.yaml``) has no
+    delta: at demo scale it is the demo base itself.
+    """
+    base_of_demo = (yaml_load(demo_base.read_text()) or {}).get("base") or []
+    base_of_demo = [base_of_demo] if isinstance(base_of_demo, str) else list(base_of_demo)
+    if trial_recipe.resolve() in {(demo_base.parent / b).resolve() for b in base_of_demo}:
+        delta = {}
+    else:
+        delta = yaml_load(trial_recipe.read_text()) or {}
     # the trial's own keys are its ablation; where it runs (run dir) is the sweep's business
     delta.pop("base", None)
     delta.pop("run", None)
