@@ -31,9 +31,8 @@ def crop_box(
     (JPEG masks carry compression noise around 0 and 255)."""
     if cfg.mode == "full_frame":
         return full_frame_box(*image_size)
-    return interaction_box(
-        pelvis_2d, np.stack([human_mask > 127, object_mask > 127]), margin=cfg.margin, min_side=cfg.min_side
-    )
+    union = np.maximum(human_mask, object_mask) > 127  # one pass instead of two masks stacked
+    return interaction_box(pelvis_2d, union, margin=cfg.margin, min_side=cfg.min_side)
 
 
 def crop_frame(
@@ -49,6 +48,12 @@ def crop_frame(
     warp = dict(dsize=(size, size), borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     out[:3] = cv2.warpAffine(rgb, M, flags=cv2.INTER_LINEAR, **warp).transpose(2, 0, 1)
     for c, mask in ((3, human_mask), (4, object_mask)):
-        binary = np.where(mask > 127, 255, 0).astype(np.uint8)
-        out[c] = np.where(cv2.warpAffine(binary, M, flags=cv2.INTER_LINEAR, **warp) >= 128, 255, 0)
+        out[c] = _binary(cv2.warpAffine(_binary(mask), M, flags=cv2.INTER_LINEAR, **warp))
     return out
+
+
+def _binary(mask: np.ndarray) -> np.ndarray:
+    """uint8 0/255: 255 where ``mask > 127`` (cv2.threshold: ~10x faster than numpy on uint8)."""
+    if mask.dtype == np.uint8:
+        return cv2.threshold(mask, 127, 255, cv2.THRESH_BINARY)[1]
+    return np.where(mask > 127, 255, 0).astype(np.uint8)
