@@ -36,7 +36,9 @@ def masked_average_pool(feats: torch.Tensor, mask: torch.Tensor, eps: float = 1e
     pixels on the object). A frame with an empty mask (object out of view) pools to zeros.
     """
     w = F.adaptive_avg_pool2d(mask.to(feats.dtype), feats.shape[-2:])  # [N, 1, h, w]
-    return (feats * w).sum(dim=(2, 3)) / w.sum(dim=(2, 3)).clamp(min=eps)
+    # a batched mat-vec instead of feats * w then a sum: no [N, C, h, w] temporary
+    num = torch.bmm(feats.flatten(2), w.flatten(2).transpose(1, 2))[..., 0]  # [N, C]
+    return num / w.sum(dim=(2, 3)).clamp(min=eps)
 
 
 class ObjectInitializer(nn.Module):
