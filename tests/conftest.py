@@ -15,6 +15,17 @@ DEMO = REPO / "recipes" / "demo.yaml"
 TINY_WORLD = dict(sequences=6, frames=16, seed=0, width=160, height=120)
 
 
+@pytest.fixture
+def one_thread():
+    """Tiny CPU workloads run faster (and steadier on a shared machine) on one thread."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def tiny_world() -> Path:
     """6 sequences x 16 frames at 160x120 (Date03 = 2 test sequences); cached, lock-protected."""

@@ -11,13 +11,7 @@ import torch
 from tho import bench
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny CPU workloads run faster (and steadier on a shared machine) on one thread."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")  # conftest: tiny CPU workloads on one thread
 
 
 @pytest.fixture

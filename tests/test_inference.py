@@ -49,13 +49,7 @@ class RigidBody(nn.Module):
         return SimpleNamespace(vertices=v, joints=torch.einsum("jv,btvc->btjc", self.regressor, v))
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny CPU workloads run faster (and steadier on a shared machine) on one thread."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")  # conftest: tiny CPU workloads on one thread
 
 
 def make_net(temporal: str = "rope_local") -> nn.Module:

@@ -187,12 +187,10 @@ def machine_info(device: torch.device) -> dict[str, Any]:
             "cpu": platform.processor() or platform.machine()}
     with contextlib.suppress(OSError):  # a shared machine's other work slows every figure down
         info["load_average_1min"] = os.getloadavg()[0]
-    try:
+    with contextlib.suppress(OSError):  # no /proc (macOS, Windows): keep platform's name
         names = re.findall(r"model name\s*:\s*(.+)", Path("/proc/cpuinfo").read_text())
         if names:
             info["cpu"] = names[0].strip()
-    except OSError:
-        pass
     if device.type == "cuda":
         info["gpu"] = torch.cuda.get_device_name(device)
     return info
