@@ -130,17 +130,25 @@ def _seed(cfg) -> None:
     L.seed_everything(int(cfg.get("seed", 0)), workers=True, verbose=False)
 
 
+def _fresh(cfg):
+    """The datamodule and the freshly initialised THOSystem that `tho fit` starts from; also
+    `tho test --ckpt untrained`, so the baseline is exactly that starting point."""
+    from .system import THOSystem
+    from .trainer import build_datamodule
+
+    _seed(cfg)  # before anything is built
+    dm = build_datamodule(cfg)
+    dm.prepare_data()  # e.g. generates the synthetic world, whose body-model files THOSystem reads
+    return dm, THOSystem(cfg)
+
+
 def cmd_fit(args) -> int:
     from . import run as runmod
-    from .system import THOSystem
-    from .trainer import build_datamodule, build_trainer
+    from .trainer import build_trainer
 
     ctx = runmod.prepare(args.target, args.overrides, "fit")
     ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if ctx.existing else None)
-    _seed(ctx.cfg)  # before anything is built
-    dm = build_datamodule(ctx.cfg)
-    dm.prepare_data()  # e.g. generates the synthetic world, whose body-model files THOSystem reads
-    model = THOSystem(ctx.cfg)
+    dm, model = _fresh(ctx.cfg)
     trainer = build_trainer(ctx.cfg, ctx.run_dir)
     print(f"[tho] run directory: {ctx.run_dir}")
     trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
@@ -172,10 +180,7 @@ def _load_for_eval(args, verb: str):
             raise SystemExit(f"tho {verb}: --ckpt last|best|untrained|PATH is required")
         if args.ckpt == "untrained":  # the baseline: the network `tho fit` starts from (same seed)
             out = Path(args.out) if args.out else ctx.run_dir / f"{verb}_untrained"
-            _seed(ctx.cfg)
-            dm = build_datamodule(ctx.cfg)
-            dm.prepare_data()
-            return ctx.cfg, dm, THOSystem(ctx.cfg), out
+            return (ctx.cfg, *_fresh(ctx.cfg), out)
         ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if runmod.is_run_dir(ctx.run_dir) else None)
         cfg = ctx.cfg
         out = Path(args.out) if args.out else ctx.run_dir / verb
