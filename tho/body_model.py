@@ -30,6 +30,7 @@ import torch
 from torch import nn
 
 from tho import smpl_io
+from tho.geometry import full_precision
 from tho.smpl_io import GENDERS
 
 NUM_BODY_JOINTS = 21  # body_pose joints, without the root
@@ -246,6 +247,7 @@ class BodyModel(nn.Module):
             parts.append(eye.expand(N, self.num_joints - filled, 3, 3))
         return torch.cat(parts, dim=1)
 
+    @full_precision  # LBS in fp32 under autocast (tho.geometry)
     def forward(
         self,
         global_orient: torch.Tensor,
@@ -318,6 +320,7 @@ class BodyModel(nn.Module):
         verts = (T[..., :3, :3] @ v_posed[..., None])[..., 0] + T[..., :3, 3]
         return verts, posed_joints
 
+    @full_precision
     def rest_joints(self, betas: torch.Tensor, gender: GenderLike) -> torch.Tensor:
         """Joints of the shaped rest mesh: ``betas [..., num_betas]`` -> ``[..., J, 3]``.
 

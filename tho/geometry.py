@@ -14,20 +14,58 @@ object masks; the crop is resized to ``S x S`` and ``K_crop`` moves the principa
 box offset and scales focal length and principal point by ``S / side``.
 
 Works on torch tensors (model side) and, where noted, on numpy arrays (data side).
+
+Geometry is always computed in fp32, also under bf16/fp16 autocast (:func:`full_precision`):
+a bf16 projection is only good to about 2 pixels at ``u = 300`` and a bf16 rigid transform to
+about 8 mm at 2 m, which would blur where features are sampled and what the losses measure.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import contextlib
+import functools
+from typing import Any, Callable, TypeVar
 
 import numpy as np
 import roma
 import torch
 
 Array = Any  # torch.Tensor or np.ndarray
+_Fn = TypeVar("_Fn", bound=Callable[..., Any])
+_AUTOCAST_DEVICES = ("cpu", "cuda")
+
+
+def _to_fp32(x: Any) -> Any:
+    if isinstance(x, torch.Tensor) and x.is_floating_point() and x.dtype not in (torch.float32, torch.float64):
+        return x.float()
+    return x
+
+
+def full_precision(fn: _Fn) -> _Fn:
+    """Run ``fn`` with autocast off and its half-precision tensor arguments cast to fp32.
+
+    A no-op (one flag check per device) when no autocast is active, so fp32 code is untouched.
+    Learned layers keep autocast; geometry (projection, rigid transforms, rotations, the body
+    model's LBS) must not run in bf16 (see the module docstring).
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        active = [d for d in _AUTOCAST_DEVICES if torch.is_autocast_enabled(d)]
+        if not active:
+            return fn(*args, **kwargs)
+        args = tuple(_to_fp32(a) for a in args)
+        kwargs = {k: _to_fp32(v) for k, v in kwargs.items()}
+        with contextlib.ExitStack() as stack:
+            for device in active:
+                stack.enter_context(torch.autocast(device_type=device, enabled=False))
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 # --------------------------------------------------------------------------- projection
+@full_precision
 def project(K: Array, X: Array, eps: float = 1e-6) -> Array:
     """Perspective projection. ``K [..., 3, 3]``, ``X [..., N, 3]`` -> pixels ``[..., N, 2]``.
 
@@ -43,6 +81,7 @@ def project(K: Array, X: Array, eps: float = 1e-6) -> Array:
     return pix[..., :2]
 
 
+@full_precision
 def crop_intrinsics(K: Array, box: Array, size: int) -> Array:
     """Intrinsics of the square crop ``box = (cx, cy, side) [..., 3]`` resized to ``size x size``.
 
@@ -100,27 +139,32 @@ def full_frame_box(width: int, height: int) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- rotations (roma)
+@full_precision
 def axis_angle_to_matrix(aa: torch.Tensor) -> torch.Tensor:
     """``[..., 3]`` -> ``[..., 3, 3]``."""
     return roma.rotvec_to_rotmat(aa)
 
 
+@full_precision
 def matrix_to_axis_angle(R: torch.Tensor) -> torch.Tensor:
     """``[..., 3, 3]`` -> ``[..., 3]``."""
     return roma.rotmat_to_rotvec(R)
 
 
+@full_precision
 def matrix_to_rot6d(R: torch.Tensor) -> torch.Tensor:
     """``[..., 3, 3]`` -> ``[..., 6]``: the first two columns, column after column."""
     return R[..., :, :2].transpose(-1, -2).reshape(*R.shape[:-2], 6)
 
 
+@full_precision
 def rot6d_to_matrix(x: torch.Tensor) -> torch.Tensor:
     """``[..., 6]`` -> ``[..., 3, 3]`` by Gram-Schmidt on the two columns (roma)."""
     cols = x.reshape(*x.shape[:-1], 2, 3).transpose(-1, -2)  # [..., 3, 2]
     return roma.special_gramschmidt(cols)
 
 
+@full_precision
 def apply_rigid(V: torch.Tensor, R: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
     """``V [..., N, 3] @ R.T + T``: the object-pose convention. R ``[..., 3, 3]``, T ``[..., 3]``."""
     return V @ R.transpose(-1, -2) + T.unsqueeze(-2)

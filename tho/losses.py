@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .geometry import matrix_to_rot6d
+from .geometry import full_precision, matrix_to_rot6d
 
 
 @dataclass
@@ -65,6 +65,7 @@ def masked_norm_l1(x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     return masked_l1(x, torch.zeros_like(x), weight)
 
 
+@full_precision
 def edge_lengths(verts: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
     """``verts [..., V, 3]``, ``edges [E, 2]`` -> ``[..., E]``.
 

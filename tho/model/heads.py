@@ -26,7 +26,7 @@ from typing import Optional
 import torch
 from torch import nn
 
-from tho.geometry import matrix_to_rot6d, rot6d_to_matrix
+from tho.geometry import full_precision, matrix_to_rot6d, rot6d_to_matrix
 from tho.nn import MLP
 
 from .object_init import IDENTITY_6D
@@ -41,6 +41,7 @@ class HeadsConfig:
     num_betas: int = 10
 
 
+@full_precision  # rotation products in fp32 under autocast
 def _compose(R_start: torch.Tensor, delta_6d: torch.Tensor, identity_6d: torch.Tensor) -> torch.Tensor:
     return R_start @ rot6d_to_matrix(identity_6d + delta_6d)
 
