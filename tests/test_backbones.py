@@ -178,14 +178,19 @@ def test_dinov3_frozen_and_out_of_state_dict(tiny_variants):
         backbone(torch.rand(1, 3, 40, 32))
 
 
-def test_dinov3_reduced_precision_returns_float32_features(tiny_variants):
-    rgb = torch.rand(1, 3, 32, 32)
+def test_dinov3_features_are_a_channels_last_view_in_the_vit_dtype(tiny_variants):
+    """The patch tokens come out as a map without a copy (the vertex encoder reads the map as a
+    channels-last table) and in the ViT's dtype (a bf16 ViT feeding a bf16 head casts nothing)."""
+    rgb = torch.rand(2, 3, 32, 48)
     feats = {}
     for precision in ("fp32", "bf16"):
         torch.manual_seed(0)
         feats[precision] = DINOv3Backbone(DINOv3Config(variant="vits16", random_init=True, precision=precision))(rgb)
-    assert feats["bf16"].dtype == torch.float32
-    torch.testing.assert_close(feats["bf16"], feats["fp32"], atol=0.1, rtol=0.05)
+    assert feats["bf16"].dtype == torch.bfloat16 and feats["fp32"].dtype == torch.float32
+    f = feats["fp32"]
+    C = f.shape[1]
+    assert f.shape[2:] == (2, 3) and f.stride()[1:] == (1, 3 * C, C)  # channels innermost, rows of cells
+    torch.testing.assert_close(feats["bf16"].float(), f, atol=0.1, rtol=0.05)
 
 
 def test_backbone_modules_import_transformers_only_when_built():

@@ -17,7 +17,8 @@ timed on its own:
 
 Also reported: the head's FLOPs (``torch.utils.flop_counter.FlopCounterMode``, one extra pass),
 its achieved FLOP/s as a fraction of the machine's matmul rate measured in the same run (the
-best of many large matmuls of the same dtype, before and after the timed run), and the peak
+best of many large matmuls of the same dtype, right before and after the timed pass: the
+better of the two; with ``--repeats N`` the fastest of N passes is reported), and the peak
 memory of the inference phase: ``torch.cuda.max_memory_allocated`` on CUDA; on CPU the
 process's peak resident set (``VmHWM``,
 reset through ``/proc/self/clear_refs`` when inference starts), each measurement in a fresh
@@ -280,12 +281,14 @@ class FrameSource:
 
     Every frame is cut from a full-size frame with the data pipeline's crop ops (``crop=True``;
     the time goes to ``crop_seconds``) or reuses one random crop; ``features`` (``(C, h)``) adds
-    random backbone features so that the backbone is skipped (a feature cache).
+    random backbone features so that the backbone is skipped (a feature cache), in
+    ``features_dtype`` (the backbone's: bf16 for a bf16 run).
     """
 
     def __init__(self, prior: dict[str, np.ndarray], K: np.ndarray, image_size: tuple[int, int], crop_size: int,
                  object_tokens: int, chunk: int, device: torch.device, *, crop: bool = True,
-                 features: Optional[tuple[int, int]] = None, frames: Optional[int] = None, seed: int = 0):
+                 features: Optional[tuple[int, int]] = None, features_dtype: Optional[torch.dtype] = None,
+                 frames: Optional[int] = None, seed: int = 0):
         import numpy as np
         import torch
 
@@ -309,7 +312,9 @@ class FrameSource:
         self.features = None
         if features is not None:
             C, h = features
-            self.features = torch.randn(1, chunk, C, h, h, generator=g).to(device)
+            # laid out as a ViT emits them: the token sequence viewed as a map (channels-last memory)
+            tokens = torch.randn(1, chunk, h * h, C, generator=g).to(device, features_dtype or torch.float32)
+            self.features = tokens.transpose(2, 3).unflatten(3, (h, h))  # [1, chunk, C, h, h]
         self.sequence = {
             "obj_points": (0.15 * torch.randn(1, object_tokens, 3, generator=g)).to(device),
             "obj_verts": (0.15 * torch.randn(1, 1000, 3, generator=g)).to(device),
@@ -440,8 +445,10 @@ def head_flops(net: torch.nn.Module, source, *, hop: int, device: torch.device, 
 
 # --------------------------------------------------------------------------- one measurement
 def bench_once(config: str, recipe: Optional[str], precision: str, frames: int, *, device: torch.device,
-               chunk: int, hop: Optional[int], skip: tuple[str, ...], seed: int = 0) -> dict[str, Any]:
-    """All figures of one (configuration, precision, length) in this process."""
+               chunk: int, hop: Optional[int], skip: tuple[str, ...], repeats: int = 1,
+               seed: int = 0) -> dict[str, Any]:
+    """All figures of one (configuration, precision, length) in this process; the timings are
+    those of the fastest of ``repeats`` passes, set against the matmul rate measured around it."""
     import torch
 
     from tho.inference import default_hop
@@ -452,12 +459,11 @@ def bench_once(config: str, recipe: Optional[str], precision: str, frames: int, 
     net = build_net(setup["model"], body, skip_backbone="backbone" in skip).eval().to(device)
     hop = hop or default_hop(net.temporal)
     dtype = torch.bfloat16 if precision == "bf16" else torch.float32
-    rate = matmul_rate(device, dtype)
     K = camera(setup["image_size"])
     C, stride = net.backbone.out_channels, net.encoder.stride
     feats = (C, setup["crop_size"] // stride) if "backbone" in skip else None
     common = dict(K=K, image_size=setup["image_size"], crop_size=setup["crop_size"],
-                  object_tokens=setup["object_tokens"], chunk=chunk, device=device)
+                  object_tokens=setup["object_tokens"], chunk=chunk, device=device, features_dtype=dtype)
 
     with tempfile.TemporaryDirectory(prefix="tho-bench-") as tmp:
         write_gvhmr_result(Path(tmp) / "bench" / "hmr4d_results.pt", frames, K, seed)
@@ -471,15 +477,24 @@ def bench_once(config: str, recipe: Optional[str], precision: str, frames: int, 
 
     memory = PeakMemory(device)
     memory.start()
-    clock = ModuleClock({"backbone": net.backbone, "body model": body,
-                         **{name: getattr(net, name) for name in HEAD_PARTS}}, device)
-    source = FrameSource(prior, crop="crop" not in skip, features=feats, **common)
-    t0 = time.perf_counter()
-    engine_s = run_stream(net, source, hop=hop, device=device, precision=precision, vertices=True)
-    wall_s = time.perf_counter() - t0
-    clock.close()
+    # the matmul rate is measured right before and after every pass: a shared machine's speed
+    # drifts (one core's bf16 rate was seen anywhere from 360 to 1340 GFLOP/s within minutes),
+    # so each pass is compared with the better of the two rates around it
+    rates = [matmul_rate(device, dtype)]
+    best = None  # (engine seconds, wall seconds, module clock, source, rate) of the fastest pass
+    for _ in range(repeats):
+        clock = ModuleClock({"backbone": net.backbone, "body model": body,
+                             **{name: getattr(net, name) for name in HEAD_PARTS}}, device)
+        source = FrameSource(prior, crop="crop" not in skip, features=feats, **common)
+        t0 = time.perf_counter()
+        engine_s = run_stream(net, source, hop=hop, device=device, precision=precision, vertices=True)
+        wall_s = time.perf_counter() - t0
+        clock.close()
+        rates.append(matmul_rate(device, dtype))
+        if best is None or engine_s < best[0]:
+            best = (engine_s, wall_s, clock, source, max(rates[-2:]))
+    engine_s, wall_s, clock, source, rate = best
     peak = memory.peak()
-    rate = max(rate, matmul_rate(device, dtype))  # before and after: the best the machine gave
 
     head_s = engine_s - clock.seconds["backbone"] - clock.seconds["body model"]
     seconds = {"prior loading": None if "prior" in skip else prior_s,
@@ -490,12 +505,13 @@ def bench_once(config: str, recipe: Optional[str], precision: str, frames: int, 
     parts["glue"] = head_s - sum(parts.values())
     result = {
         "config": config, "recipe": setup["recipe"], "precision": precision, "frames": frames, "chunk": chunk,
-        "hop": hop, "skip": list(skip), "machine": machine_info(device),
+        "hop": hop, "skip": list(skip), "repeats": repeats, "machine": machine_info(device),
         "modules": {k: {"seconds": v, "fps": None if v is None else frames / v} for k, v in seconds.items()},
         "head_parts_seconds": parts,
         "whole": _whole(seconds, frames),
         "wall_seconds": wall_s + (0.0 if "prior" in skip else prior_s),
         "matmul_flops_per_s": rate,
+        "matmul_flops_per_s_range": [min(rates), max(rates)],
         "peak_memory": peak,
     }
     if "flops" not in skip:
@@ -520,6 +536,11 @@ def _fmt(x: Optional[float], spec: str) -> str:
     return "-" if x is None else format(x, spec)
 
 
+def _range(r: dict[str, Any]) -> str:
+    lo, hi = r.get("matmul_flops_per_s_range", (r["matmul_flops_per_s"],) * 2)
+    return f"{lo / 1e9:.0f}-{hi / 1e9:.0f} GFLOP/s over the run"
+
+
 def format_table(results: list[dict[str, Any]]) -> str:
     """One block per measurement, then the length ratios."""
     lines = []
@@ -527,7 +548,9 @@ def format_table(results: list[dict[str, Any]]) -> str:
         m = r["machine"]
         load = f", load {m['load_average_1min']:.1f}" if "load_average_1min" in m else ""
         where = f"{m['device']} ({m.get('gpu', m['cpu'])}, {m['threads']} threads{load})"
-        lines.append(f"== {r['config']} | {r['precision']} | {r['frames']} frames | {where}")
+        passes = r.get("repeats", 1)
+        best = f" | best of {passes} passes" if passes > 1 else ""
+        lines.append(f"== {r['config']} | {r['precision']} | {r['frames']} frames | {where}{best}")
         lines.append(f"{'module':<16}{'seconds':>10}{'FPS':>12}")
         for name in MODULE_ROWS:
             v = r["modules"][name]
@@ -542,7 +565,7 @@ def format_table(results: list[dict[str, Any]]) -> str:
         if "head_flops" in r:
             lines.append(f"head: {r['head_flops_per_frame'] / 1e9:.3f} GFLOP/frame, {r['head_flops_per_s'] / 1e9:.1f} "
                          f"GFLOP/s = {100 * r['head_fraction_of_matmul']:.1f}% of the {r['precision']} matmul rate "
-                         f"({rate / 1e9:.1f} GFLOP/s)")
+                         f"({rate / 1e9:.1f} GFLOP/s around the pass; {_range(r)})")
         else:
             lines.append(f"{r['precision']} matmul rate: {rate / 1e9:.1f} GFLOP/s (head FLOPs skipped)")
         pk = r["peak_memory"]
@@ -590,6 +613,9 @@ def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--skip", default="", help=f"comma-separated stages not to run: {','.join(SKIPPABLE)} "
                         "(skipping the backbone feeds random feature maps, as a feature cache would)")
     parser.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="timed passes per measurement; the fastest is reported (on a shared machine, the "
+                        "figure of a quiet moment, as the matmul rate is)")
     parser.add_argument("--chunk", type=int, default=32, help="frames per input chunk (crops held at once)")
     parser.add_argument("--hop", type=int, default=None, help="outputs per temporal pass (default max(256, 2R))")
     parser.add_argument("--in-process", action="store_true",
@@ -615,7 +641,8 @@ def _measure_in_subprocess(args: argparse.Namespace, precision: str, frames: int
         out = Path(tmp) / "one.json"
         cmd = [sys.executable, "-m", "tho.bench", "speed", "--in-process", "--config", args.config,
                "--frames", str(frames), "--precision", precision, "--device", args.device, "--skip", args.skip,
-               "--chunk", str(args.chunk), "--threads", str(args.threads), "--out", str(out)]
+               "--chunk", str(args.chunk), "--threads", str(args.threads), "--repeats", str(args.repeats),
+               "--out", str(out)]
         if args.recipe:
             cmd += ["--recipe", args.recipe]
         if args.hop:
@@ -633,14 +660,14 @@ def run_speed(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
     if args.threads:
         torch.set_num_threads(args.threads)
-    if min(args.frames) < 1 or args.chunk < 1:
-        raise SystemExit("tho bench: --frames and --chunk must be >= 1")
+    if min(args.frames) < 1 or args.chunk < 1 or args.repeats < 1:
+        raise SystemExit("tho bench: --frames, --chunk and --repeats must be >= 1")
     results = []
     for precision in args.precision:
         for frames in args.frames:
             if args.in_process:
                 results.append(bench_once(args.config, args.recipe, precision, frames, device=device,
-                                          chunk=args.chunk, hop=args.hop, skip=skip))
+                                          chunk=args.chunk, hop=args.hop, skip=skip, repeats=args.repeats))
             else:
                 results.append(_measure_in_subprocess(args, precision, frames))
     out = Path(args.out or f"runs/bench/speed_{args.config}.json")

@@ -33,12 +33,13 @@ class DINOv3Config:
     checkpoint: str = ""  # transformers folder, timm file or Meta .pth (see dinov3_weights)
     variant: Literal["vits16", "vits16plus", "vitb16", "vitl16", "vith16plus"] = "vitl16"
     random_init: bool = False  # no weights, same speed: for benchmarks only
-    precision: Literal["fp32", "bf16", "fp16"] = "fp32"  # ViT compute dtype; features come out fp32
+    precision: Literal["fp32", "bf16", "fp16"] = "fp32"  # ViT compute dtype, also that of the features
 
 
 @register("backbone", "dinov3", config=DINOv3Config)
 class DINOv3Backbone(nn.Module):
-    """Frozen DINOv3 ViT. ``forward(rgb [B, 3, S, S] in [0, 1]) -> [B, C, S/16, S/16]``."""
+    """Frozen DINOv3 ViT. ``forward(rgb [B, 3, S, S] in [0, 1]) -> [B, C, S/16, S/16]``: the
+    patch tokens viewed as a map (channels-last memory, no copy), in the ViT's dtype."""
 
     stride = 16
     frozen = True
@@ -89,4 +90,4 @@ class DINOv3Backbone(nn.Module):
         with torch.no_grad():
             x = ((rgb - self.mean) / self.std).to(self.dtype)
             tokens = self.vit(pixel_values=x).last_hidden_state[:, self.num_prefix_tokens :]
-        return tokens.transpose(1, 2).reshape(B, self.out_channels, H // self.stride, W // self.stride).float()
+        return tokens.transpose(1, 2).unflatten(2, (H // self.stride, W // self.stride))

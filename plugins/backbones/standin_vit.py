@@ -91,4 +91,4 @@ class StandinViT(nn.Module):
         x = x.flatten(2).transpose(1, 2) + sincos_2d(h, w, self.out_channels, x.device)
         for layer in self.layers:
             x = layer(x)
-        return self.norm(x).transpose(1, 2).reshape(B, self.out_channels, h, w)
+        return self.norm(x).transpose(1, 2).unflatten(2, (h, w))  # channels-last memory, no copy

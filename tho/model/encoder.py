@@ -11,9 +11,16 @@ the shared ``D = 512`` space.
 Sampling convention (OpenCV's, that of :mod:`tho.geometry`): pixel ``i`` has its centre at the
 integer coordinate ``u = i`` and spans ``[i - 0.5, i + 0.5)``; feature cell ``j`` of a stride-``s``
 map covers pixels ``j s .. (j + 1) s - 1``, i.e. ``[j s - 0.5, (j + 1) s - 0.5)``, so ``u`` lies at
-the normalised ``grid_sample`` coordinate ``((u + 0.5) / s) / w * 2 - 1`` with
-``align_corners=False``. Points projecting outside the
-crop sample zeros (their coordinates still say where they are).
+the cell coordinate ``(u + 0.5) / s - 0.5`` (``grid_sample``'s ``align_corners=False``; the
+sampling itself is :func:`tho.nn.bilinear_sample`, a channels-last gather). Points projecting
+outside the crop sample zeros (their coordinates still say where they are).
+
+Precision: the feature map is used in the compute dtype (autocast's, else the MLPs'), cast once
+and shared by the object pooling and the three samplings; projections and poses stay fp32
+(:func:`tho.geometry.full_precision`). Each point MLP's first layer takes the sampled features
+and the ``(x, y, z)`` through the two column blocks of its ``[D, C + 3]`` weight
+(``W_f f + W_xyz xyz + b``, one GEMM accumulating onto the other): the same layer as on the
+concatenation, without writing the ``[N, P, C + 3]`` concatenation.
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from tho.geometry import apply_rigid, project
-from tho.nn import MLP
+from tho.nn import MLP, bilinear_sample
 
 from .object_init import ObjectInitializer
 
@@ -51,16 +58,30 @@ class EncodedFrame(NamedTuple):
     init_T: torch.Tensor  # [N, 3]
 
 
+def _cells(K_crop: torch.Tensor, points: torch.Tensor, stride: int) -> torch.Tensor:
+    """Feature-cell coordinates ``[N, P, 2]`` of the projections of ``points [N, P, 3]``."""
+    return (project(K_crop, points) + 0.5) / stride - 0.5
+
+
 def sample_features(feats: torch.Tensor, K_crop: torch.Tensor, points: torch.Tensor, stride: int) -> torch.Tensor:
     """Bilinear samples of ``feats [N, C, h, w]`` at the projections of ``points [N, P, 3]``
     with ``K_crop [N, 3, 3]`` -> ``[N, P, C]``."""
-    h, w = feats.shape[-2:]
-    uv = project(K_crop, points)  # [N, P, 2] crop pixels
-    size = torch.tensor([w, h], dtype=uv.dtype, device=uv.device)
-    grid = ((uv + 0.5) / stride) / size * 2 - 1
-    grid = grid[:, :, None, :].to(feats.dtype)  # [N, P, 1, 2]
-    out = F.grid_sample(feats, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-    return out[..., 0].transpose(1, 2)
+    return bilinear_sample(feats, _cells(K_crop, points, stride))[0]
+
+
+def point_mlp(mlp: MLP, sampled: torch.Tensor, xyz: torch.Tensor) -> torch.Tensor:
+    """``mlp(cat([sampled, xyz], -1))`` for ``sampled [N, P, C]``, ``xyz [N, P, 3]`` without
+    the concatenation: the first layer's weight is applied in its two column blocks."""
+    first = mlp.net[0]
+    N, P, C = sampled.shape
+    w_f, w_xyz = first.weight[:, :C], first.weight[:, C:]
+    out = torch.addmm(F.linear(xyz.reshape(N * P, 3), w_xyz, first.bias), sampled.reshape(N * P, C), w_f.t())
+    return mlp.net[1:](out.view(N, P, -1))
+
+
+def compute_dtype(device: torch.device, default: torch.dtype) -> torch.dtype:
+    """autocast's dtype on ``device`` when it is on, else ``default`` (the layers' dtype)."""
+    return torch.get_autocast_dtype(device.type) if torch.is_autocast_enabled(device.type) else default
 
 
 class VertexEncoder(nn.Module):
@@ -89,7 +110,8 @@ class VertexEncoder(nn.Module):
         obj_points: torch.Tensor,
         R_pelvis: torch.Tensor,
     ) -> EncodedFrame:
-        """Per frame: ``feats [N, C, h, w]``, ``obj_mask [N, 1, S, S]`` in [0, 1],
+        """Per frame: ``feats [N, C, h, w]`` (any float dtype and memory format), ``obj_mask
+        [N, 1, S, S]`` (float in [0, 1] or uint8 in [0, 255]),
         ``K_crop [N, 3, 3]``, prior ``human_verts [N, N_h, 3]`` and ``joints [N, N_j, 3]``
         (world; joint 0 = pelvis), centred ``obj_points [N, N_o, 3]``, ``R_pelvis [N, 3, 3]``."""
         H, W = obj_mask.shape[-2:]
@@ -100,20 +122,17 @@ class VertexEncoder(nn.Module):
                 "set model.encoder.feature_stride to the stride the features were computed with"
             )
         p_pelvis = joints[:, 0]
+        feats = feats.to(compute_dtype(feats.device, self.joint_mlp.last.weight.dtype))  # once, for all readers
         init_R, init_T = self.object_init(feats, obj_mask, R_pelvis, p_pelvis)
         obj_verts = apply_rigid(obj_points, init_R, init_T)  # V^O [N, N_o, 3], world
-        if self.human_mlp is None:
-            human_verts = human_verts[:, :0]
-        n_h, n_j = human_verts.shape[1], joints.shape[1]
-        points = torch.cat([human_verts, joints, obj_verts], dim=1)  # one sampling pass
-        at = points if self.cfg.sampling_gradient else points.detach()
-        sampled = sample_features(feats, K_crop, at, self.stride)
-        xyz = points - p_pelvis[:, None] if self.cfg.xyz_frame == "pelvis" else points
-        fused = torch.cat([sampled, xyz.to(sampled.dtype)], dim=-1)  # [N, P, C + 3]
-        return EncodedFrame(
-            human=None if self.human_mlp is None else self.human_mlp(fused[:, :n_h]),
-            joints=self.joint_mlp(fused[:, n_h : n_h + n_j]),
-            object=self.object_mlp(fused[:, n_h + n_j :]),
-            init_R=init_R,
-            init_T=init_T,
-        )
+        groups = [(joints, self.joint_mlp), (obj_verts, self.object_mlp)]
+        if self.human_mlp is not None:
+            groups.insert(0, (human_verts, self.human_mlp))
+        cells = [_cells(K_crop, p if self.cfg.sampling_gradient else p.detach(), self.stride) for p, _ in groups]
+        sampled = bilinear_sample(feats, *cells)  # one gather for all point sets
+        tokens = []
+        for (points, mlp), f in zip(groups, sampled):
+            xyz = points - p_pelvis[:, None] if self.cfg.xyz_frame == "pelvis" else points
+            tokens.append(point_mlp(mlp, f, xyz))
+        human = tokens.pop(0) if self.human_mlp is not None else None
+        return EncodedFrame(human=human, joints=tokens[0], object=tokens[1], init_R=init_R, init_T=init_T)

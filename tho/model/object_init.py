@@ -19,26 +19,60 @@ the initial object points then steer the first updates.
 
 from __future__ import annotations
 
+import cv2
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from tho.geometry import rot6d_to_matrix
+from tho.geometry import full_precision, rot6d_to_matrix
 from tho.nn import MLP
 
 IDENTITY_6D = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # tho.geometry.matrix_to_rot6d(I)
 
 
-def masked_average_pool(feats: torch.Tensor, mask: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
-    """Mean of ``feats [N, C, h, w]`` weighted by ``mask [N, 1, H, W]`` in [0, 1] -> ``[N, C]``.
+def _bin_edges(size: int, cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """``adaptive_avg_pool2d``'s bins along one axis: ``[floor(i S / n), ceil((i + 1) S / n))``."""
+    i = np.arange(cells)
+    return (i * size) // cells, -((-(i + 1) * size) // cells)
 
-    The mask is area-downsampled to the feature grid (each cell weighs by the fraction of its
-    pixels on the object). A frame with an empty mask (object out of view) pools to zeros.
+
+def cell_fractions(mask: torch.Tensor, cells: tuple[int, int]) -> torch.Tensor:
+    """Fraction of each of the ``h x w`` feature cells covered by ``mask [N, 1, H, W]`` (float in
+    [0, 1], or uint8 in [0, 255]) -> ``[N, h * w]`` float32: ``adaptive_avg_pool2d``'s bins.
+
+    A uint8 mask on the CPU is summed exactly through integral images (``cv2.integral``): 5 ms
+    for 64 masks of 512 x 512 on one core, against 50 ms for the float conversion and pooling.
     """
-    w = F.adaptive_avg_pool2d(mask.to(feats.dtype), feats.shape[-2:])  # [N, 1, h, w]
-    # a batched mat-vec instead of feats * w then a sum: no [N, C, h, w] temporary
-    num = torch.bmm(feats.flatten(2), w.flatten(2).transpose(1, 2))[..., 0]  # [N, C]
-    return num / w.sum(dim=(2, 3)).clamp(min=eps)
+    N, _, H, W = mask.shape
+    h, w = cells
+    if mask.dtype != torch.uint8 or mask.device.type != "cpu":
+        pooled = F.adaptive_avg_pool2d(mask.float(), cells).flatten(1)
+        return pooled / 255.0 if mask.dtype == torch.uint8 else pooled
+    (r0, r1), (c0, c1) = _bin_edges(H, h), _bin_edges(W, w)
+    depth = cv2.CV_32S if H * W * 255 < 2**31 else cv2.CV_64F
+    planes = mask[:, 0].numpy()
+    sums = np.empty((N, h, w), np.float64)
+    for n in range(N):
+        integral = cv2.integral(np.ascontiguousarray(planes[n]), sdepth=depth)  # [H + 1, W + 1]
+        sums[n] = (integral[np.ix_(r1, c1)] - integral[np.ix_(r0, c1)]
+                   - integral[np.ix_(r1, c0)] + integral[np.ix_(r0, c0)])
+    area = 255.0 * (r1 - r0)[:, None] * (c1 - c0)[None]
+    return torch.from_numpy((sums / area).reshape(N, h * w)).float()
+
+
+def masked_average_pool(feats: torch.Tensor, mask: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+    """Mean of ``feats [N, C, h, w]`` (any memory format) weighted by ``mask [N, 1, H, W]``
+    (float in [0, 1], or uint8 in [0, 255]) -> ``[N, C]`` in ``feats.dtype``.
+
+    The mask is area-downsampled to the feature grid (:func:`cell_fractions`: each cell weighs
+    by the fraction of its pixels on the object). A frame with an empty mask (object out of
+    view) pools to zeros.
+    """
+    w = cell_fractions(mask, feats.shape[-2:]).to(feats.device)  # [N, h * w]
+    # a batched mat-vec on the [N, h * w, C] view (no copy for either memory format)
+    num = torch.bmm(w[:, None].to(feats.dtype), feats.flatten(2).transpose(1, 2))[:, 0]  # [N, C]
+    return num / w.sum(dim=1, keepdim=True).clamp(min=eps).to(num.dtype)
 
 
 class ObjectInitializer(nn.Module):
@@ -52,8 +86,16 @@ class ObjectInitializer(nn.Module):
     def forward(
         self, feats: torch.Tensor, obj_mask: torch.Tensor, R_pelvis: torch.Tensor, p_pelvis: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``feats [N, C, h, w]``, ``obj_mask [N, 1, S, S]``, ``R_pelvis [N, 3, 3]``, ``p_pelvis [N, 3]``."""
+        """``feats [N, C, h, w]``, ``obj_mask [N, 1, S, S]`` (see :func:`masked_average_pool`),
+        ``R_pelvis [N, 3, 3]``, ``p_pelvis [N, 3]``."""
         out = self.mlp(masked_average_pool(feats, obj_mask))  # [N, 9]
-        R0 = rot6d_to_matrix(self.identity_6d + out[:, :6])
-        T0 = out[:, 6:]
-        return R_pelvis @ R0, (R_pelvis @ T0[..., None])[..., 0] + p_pelvis
+        return _to_world(self.identity_6d + out[:, :6], out[:, 6:], R_pelvis, p_pelvis)
+
+
+@full_precision  # fp32 under autocast: these poses place the points the encoder samples at
+def _to_world(
+    rot6d: torch.Tensor, T0: torch.Tensor, R_pelvis: torch.Tensor, p_pelvis: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(R0, T0)`` relative to the pelvis -> ``(R_pelvis R0, R_pelvis T0 + p_pelvis)``."""
+    R0 = rot6d_to_matrix(rot6d)
+    return R_pelvis @ R0, (R_pelvis @ T0[..., None])[..., 0] + p_pelvis

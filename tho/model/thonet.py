@@ -152,7 +152,7 @@ class THONet(nn.Module):
         """Feature maps ``[n, C, h, w]`` of the flat frames ``frames`` (indices ``[n]`` or a slice)."""
         if "features" in batch:
             feats = batch["features"]
-            feats = feats.reshape(-1, *feats.shape[2:])[frames].float()
+            feats = feats.reshape(-1, *feats.shape[2:])[frames]  # cast once by the encoder
             if feats.shape[1] != self.backbone.out_channels:
                 raise ValueError(
                     f"batch['features'] has {feats.shape[1]} channels; the backbone "
@@ -282,7 +282,7 @@ class THONet(nn.Module):
                 feats = self._frame_features(batch, crops_f, rows)
                 enc = self.encoder(
                     feats,
-                    crops_f[rows, 4:5].float() / 255.0,
+                    crops_f[rows, 4:5],  # uint8 object mask, pooled by the encoder
                     K_f[frames],
                     verts_f[frames],
                     joints_f[frames],
