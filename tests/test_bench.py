@@ -24,7 +24,7 @@ def small_matmul(monkeypatch):
 def test_speed_benchmark_end_to_end(tmp_path, capsys, small_matmul):
     out = tmp_path / "speed.json"
     argv = ["--config", "demo", "--frames", "8", "--precision", "fp32", "bf16", "--chunk", "4", "--threads", "1",
-            "--in-process", "--device", "cpu", "--out", str(out)]
+            "--repeats", "2", "--in-process", "--device", "cpu", "--out", str(out)]
     assert bench.main_bench(argv) == 0
     report = json.loads(out.read_text())
     assert not list(tmp_path.glob(".*tmp*"))  # written through a temp file + rename
@@ -46,10 +46,13 @@ def test_speed_benchmark_end_to_end(tmp_path, capsys, small_matmul):
         assert flops["parts"]["temporal"] == 2 * (24 * n * D**2 + 4 * n**2 * D)
         achieved = flops["total"] / modules["THO head"]["seconds"]
         assert run["head_fraction_of_matmul"] == pytest.approx(achieved / run["matmul_flops_per_s"])
+        lo, hi = run["matmul_flops_per_s_range"]  # 3 rates: before, between and after the 2 passes
+        assert run["repeats"] == 2 and 0 < lo <= run["matmul_flops_per_s"] <= hi
         assert run["peak_memory"]["bytes"] > 100 * 2**20 and "VmHWM" in run["peak_memory"]["kind"]
     assert bf16["head_flops"]["total"] == fp32["head_flops"]["total"]
     printed = capsys.readouterr().out
     assert "== demo | bf16 | 8 frames | cpu" in printed and "THO head" in printed and "% of the fp32 matmul" in printed
+    assert "| best of 2 passes" in printed and "GFLOP/s over the run" in printed
 
 
 def test_skips_and_bad_options(tmp_path, capsys, small_matmul):
@@ -61,6 +64,8 @@ def test_skips_and_bad_options(tmp_path, capsys, small_matmul):
     assert run["modules"]["backbone"]["seconds"] is None and run["modules"]["prior loading"]["fps"] is None
     assert run["whole"]["excludes"] == ["prior loading", "backbone"] and "head_flops" not in run
     assert "(skipped)" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="--repeats must be >= 1"):
+        bench.main_bench(["--repeats", "0", "--in-process"])
     with pytest.raises(SystemExit, match="not a stage"):
         bench.main_bench(["--skip", "head", "--in-process"])
     with pytest.raises(SystemExit, match="checkpoint file"):

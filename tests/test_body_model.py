@@ -149,3 +149,16 @@ def test_smpl_and_smplx_plugins(tmp_path: Path, name: str, num_joints: int, layo
         torch.testing.assert_close(model(**{**p, "hand_pose": None}, gender=neutral).vertices, out.vertices)
     with pytest.raises(FileNotFoundError, match="(?s)no .* model file for gender 'male'"):
         build("body_model", {"name": name, "model_dir": str(tmp_path), "genders": ["male"]})
+
+
+def test_lbs_runs_in_fp32_under_bf16_autocast(smplh: BodyModel) -> None:
+    """Training runs bf16-mixed: the meshes the losses and metrics see must still be fp32 LBS."""
+    p = random_params(1, 4, seed=2)
+    gender = torch.tensor([MALE])
+    want = smplh(**p, gender=gender)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        got = smplh(**{k: v.bfloat16() if k == "betas" else v for k, v in p.items()}, gender=gender)
+    assert got.vertices.dtype == torch.float32
+    betas_rounding = smplh(**{**p, "betas": p["betas"].bfloat16().float()}, gender=gender)
+    torch.testing.assert_close(got.vertices, betas_rounding.vertices, atol=1e-6, rtol=0)
+    assert (got.joints - want.joints).abs().max() < 1e-2  # only the bf16 betas differ

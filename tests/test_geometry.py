@@ -93,3 +93,24 @@ def test_full_frame_mode_is_the_padded_image():
     box = crop_box(cfg, np.array([5.0, 5.0]), np.zeros((48, 64), np.uint8), np.zeros((48, 64), np.uint8), (64, 48))
     np.testing.assert_allclose(box, full_frame_box(64, 48))
     assert box[2] == 64
+
+
+def test_geometry_stays_fp32_under_bf16_autocast():
+    """A bf16 projection is only good to ~2 px at u = 300 and a bf16 rigid transform to ~8 mm
+    at 2 m: under autocast, tho.geometry computes in fp32 (and is untouched without autocast)."""
+    from tho.geometry import apply_rigid, rot6d_to_matrix
+
+    g = torch.Generator().manual_seed(0)
+    Kt = torch.from_numpy(K).float()
+    X = torch.randn(50, 3, generator=g) * 0.5 + torch.tensor([0.0, 0.0, 2.5])
+    R = rot6d_to_matrix(torch.randn(6, generator=g))
+    T = torch.tensor([0.1, -0.2, 0.3])
+    want_uv, want_V = project(Kt, X), apply_rigid(X, R, T)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        uv, V = project(Kt, X), apply_rigid(X, R, T)
+        half = project(Kt.bfloat16(), X.bfloat16())  # half-precision inputs are upcast, not kept
+        bare = X @ R.T  # what the decorator prevents: autocast's bf16 matmul
+    assert uv.dtype == V.dtype == half.dtype == torch.float32
+    assert torch.equal(uv, want_uv) and torch.equal(V, want_V)
+    assert (half - want_uv).abs().max() < 1.5  # only the bf16 rounding of the inputs
+    assert bare.dtype == torch.bfloat16 and (bare - X @ R.T).abs().max() > 1e-3

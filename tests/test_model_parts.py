@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 import roma
 import torch
+import torch.nn.functional as F
 
 from tho.geometry import apply_rigid, matrix_to_rot6d, rot6d_to_matrix
 from tho.model import (
@@ -23,6 +24,9 @@ from tho.model import (
     masked_average_pool,
     sample_features,
 )
+from tho.model.encoder import point_mlp
+from tho.model.object_init import cell_fractions
+from tho.nn import MLP, bilinear_sample
 from tho_plugins.spatial.scat import SCAT, SCATConfig
 
 D, C = 32, 12
@@ -65,6 +69,71 @@ def test_bilinear_sampling_uses_pixel_centres():
     torch.testing.assert_close(out[0], feats[0, :, 1, 2])
     torch.testing.assert_close(out[1], (feats[0, :, 1, 2] + feats[0, :, 1, 3]) / 2)
     torch.testing.assert_close(out[2], torch.zeros(C))
+
+
+def _grid_sample_reference(feats: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
+    h, w = feats.shape[-2:]
+    grid = torch.stack([(xy[..., 0] + 0.5) / w * 2 - 1, (xy[..., 1] + 0.5) / h * 2 - 1], dim=-1)[:, :, None]
+    return F.grid_sample(feats, grid, mode="bilinear", padding_mode="zeros", align_corners=False)[..., 0].transpose(1, 2)
+
+
+def test_bilinear_gather_equals_grid_sample_values_and_gradients():
+    """tho.nn.bilinear_sample is grid_sample (zeros padding, align_corners=False) as a gather:
+    inside, on and beyond the border, for both memory formats, with gradients to the map and
+    to the points (points off integer cell coordinates, where the gradient is a kink)."""
+    g = torch.Generator().manual_seed(0)
+    N, h, w = 3, 5, 7
+    feats = torch.randn(N, C, h, w, generator=g, dtype=torch.float64)
+    xy = torch.rand(N, 300, 2, generator=g, dtype=torch.float64) * torch.tensor([w + 3.0, h + 3.0]) - 2.0
+    xy = torch.where((xy - xy.round()).abs() < 1e-3, xy + 0.01, xy)
+    xy[:, :2] = torch.tensor([[-0.5, 2.3], [w - 0.5, 1.3]], dtype=torch.float64)  # half a cell off each side
+    weights = torch.randn(N, 300, C, generator=g, dtype=torch.float64)
+
+    f_ref, xy_ref = feats.clone().requires_grad_(), xy.clone().requires_grad_()
+    ref = _grid_sample_reference(f_ref, xy_ref)
+    ref_grads = torch.autograd.grad((ref * weights).sum(), (f_ref, xy_ref))
+    channels_last = feats.permute(0, 2, 3, 1).contiguous().permute(0, 3, 1, 2)
+    for layout in (feats, channels_last):
+        f32, xy32 = layout.float().requires_grad_(), xy.float().requires_grad_()
+        (out,) = bilinear_sample(f32, xy32)
+        assert out.shape == (N, 300, C) and out.is_contiguous()
+        torch.testing.assert_close(out.double(), ref, atol=2e-6, rtol=0)
+        grads = torch.autograd.grad((out * weights.float()).sum(), (f32, xy32))
+        for got, want in zip(grads, ref_grads):
+            torch.testing.assert_close(got.double(), want, atol=5e-5, rtol=1e-5)
+    assert bilinear_sample(feats.float(), xy[:, :1].float() * float("nan"))[0].abs().sum() == 0  # non-finite: zeros
+
+
+def test_bilinear_gather_serves_several_point_sets_at_once():
+    g = torch.Generator().manual_seed(1)
+    feats = torch.randn(2, C, 4, 6, generator=g)
+    a, b = torch.rand(2, 5, 2, generator=g) * 5, torch.rand(2, 9, 2, generator=g) * 5
+    sa, sb = bilinear_sample(feats, a, b)
+    torch.testing.assert_close(sa, bilinear_sample(feats, a)[0])
+    torch.testing.assert_close(sb, bilinear_sample(feats, b)[0])
+    with pytest.raises(ValueError, match=r"points must be \[2, P, 2\]"):
+        bilinear_sample(feats, torch.zeros(3, 5, 2))
+
+
+def test_point_mlp_is_the_mlp_of_the_concatenation():
+    torch.manual_seed(0)
+    mlp = MLP(C + 3, D, D, layers=2)
+    sampled, xyz = torch.randn(4, 11, C), torch.randn(4, 11, 3)
+    torch.testing.assert_close(point_mlp(mlp, sampled, xyz), mlp(torch.cat([sampled, xyz], dim=-1)))
+
+
+@pytest.mark.parametrize("size,cells", [((32, 32), (4, 4)), ((30, 20), (7, 6)), ((9, 9), (9, 9))])
+def test_cell_fractions_of_a_uint8_mask_equal_adaptive_average_pooling(size, cells):
+    """The integral-image pooling of uint8 masks (any bins, divisible or not) equals pooling the
+    float mask; a float mask goes through adaptive_avg_pool2d itself."""
+    g = torch.Generator().manual_seed(0)
+    crops = torch.randint(0, 256, (3, 5, *size), generator=g, dtype=torch.uint8)
+    mask = crops[:, 4:5]  # a strided view, as THONet passes it
+    want = F.adaptive_avg_pool2d(mask.float() / 255.0, cells).flatten(1)
+    torch.testing.assert_close(cell_fractions(mask, cells), want, atol=1e-6, rtol=0)
+    torch.testing.assert_close(cell_fractions(mask.float() / 255.0, cells), want)
+    feats = torch.randn(3, C, *cells, generator=g)
+    torch.testing.assert_close(masked_average_pool(feats, mask), masked_average_pool(feats, mask.float() / 255.0))
 
 
 def test_masked_average_pool():
@@ -119,6 +188,33 @@ def test_vertex_encoder_shapes_and_stride_check():
     wrong = VertexEncoder(C, D, VertexEncoderConfig(feature_stride=16), stride=8)
     with pytest.raises(ValueError, match="feature_stride"):
         wrong(**_encoder_inputs())
+
+
+def test_vertex_encoder_reads_any_layout_and_dtype_of_the_feature_map():
+    """Channels-first or channels-last, fp32 or fp16 (a feature cache), uint8 or float mask: the
+    same tokens; under bf16 autocast the tokens are bf16 and close, the poses fp32."""
+    torch.manual_seed(0)
+    enc = VertexEncoder(C, D, VertexEncoderConfig(init_hidden=16), stride=8)
+    torch.nn.init.normal_(enc.object_init.mlp.last.weight, std=0.1)
+    inputs = _encoder_inputs()
+    want = enc(**inputs)
+    feats = inputs["feats"]
+    mask_u8 = (inputs["obj_mask"] * 255).to(torch.uint8)
+    variants = {
+        "channels_last": dict(inputs, feats=feats.permute(0, 2, 3, 1).contiguous().permute(0, 3, 1, 2)),
+        "uint8_mask": dict(inputs, obj_mask=mask_u8),
+    }
+    for name, kwargs in variants.items():
+        got = enc(**kwargs)
+        for a, b in zip(got, want):
+            torch.testing.assert_close(a, b, msg=name)
+    half = enc(**dict(inputs, feats=feats.half()))  # the feature cache's dtype: cast, then fp32
+    torch.testing.assert_close(half.object, want.object, atol=2e-3, rtol=2e-3)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        low = enc(**inputs)
+    assert low.object.dtype == torch.bfloat16 and low.init_R.dtype == low.init_T.dtype == torch.float32
+    torch.testing.assert_close(low.object.float(), want.object, atol=0.1, rtol=0.05)
+    torch.testing.assert_close(low.init_R, want.init_R, atol=2e-2, rtol=0)
 
 
 def test_sampling_gradient_option_changes_gradients_not_outputs():

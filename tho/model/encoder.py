@@ -79,6 +79,15 @@ def point_mlp(mlp: MLP, sampled: torch.Tensor, xyz: torch.Tensor) -> torch.Tenso
     return mlp.net[1:](out.view(N, P, -1))
 
 
+def table_layout(feats: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """``feats [N, C, h, w]`` in ``dtype`` with channels innermost, the layout the pooling and the
+    gather read without a copy: a ViT's map already is (then only the dtype may change); a
+    channels-first map (a feature cache's) is cast and transposed in one copy."""
+    if feats.stride(1) == 1:
+        return feats.to(dtype)
+    return feats.to(dtype, memory_format=torch.channels_last)
+
+
 def compute_dtype(device: torch.device, default: torch.dtype) -> torch.dtype:
     """autocast's dtype on ``device`` when it is on, else ``default`` (the layers' dtype)."""
     return torch.get_autocast_dtype(device.type) if torch.is_autocast_enabled(device.type) else default
@@ -122,7 +131,7 @@ class VertexEncoder(nn.Module):
                 "set model.encoder.feature_stride to the stride the features were computed with"
             )
         p_pelvis = joints[:, 0]
-        feats = feats.to(compute_dtype(feats.device, self.joint_mlp.last.weight.dtype))  # once, for all readers
+        feats = table_layout(feats, compute_dtype(feats.device, self.joint_mlp.last.weight.dtype))  # once, for all readers
         init_R, init_T = self.object_init(feats, obj_mask, R_pelvis, p_pelvis)
         obj_verts = apply_rigid(obj_points, init_R, init_T)  # V^O [N, N_o, 3], world
         groups = [(joints, self.joint_mlp), (obj_verts, self.object_mlp)]
