@@ -66,6 +66,7 @@ def test_cache_hit_equals_the_computed_features(built):
     dataset = dm.dataset("train")
     item = dataset[(1, 3, 5)]
     assert item["features"].dtype == torch.float16 and item["features"].shape == (5, *feature_shape(cfg))
+    assert item["features"].stride(1) == 1  # channels-last: the encoder reads it without a transposing copy
     with torch.no_grad():
         computed = system.net.backbone(item["crops"][:, :3].float() / 255.0)
     torch.testing.assert_close(item["features"].float(), computed, atol=2e-3, rtol=2e-3)
@@ -74,6 +75,7 @@ def test_cache_hit_equals_the_computed_features(built):
     batch = dm.train_dataloader().collate_fn([dataset[(0, 0, 6)], dataset[(1, 2, 4)]])
     T = cfg.data.clip_len  # clips are padded to it; padded frames get zero features
     assert batch["features"].shape == (2, T, *feature_shape(cfg))
+    assert batch["features"].stride(2) == 1  # still channels-last after collation
     assert batch["features"][0, :6].any() and not batch["features"][0, 6:].any() and not batch["features"][1, 4:].any()
     with torch.no_grad():
         cached = system(batch)

@@ -4,13 +4,16 @@ THO's backbone is frozen (paper Sec. 4.2: DINOv3 ViT-L/16 is not fine-tuned), an
 deterministic (no augmentation; the box depends only on the frame, the masks and the human
 prior, Sec. 3.1), so every training epoch would recompute the same feature maps ``F_t``. The
 cache stores them once, in float16, and the datasets hand them to THONet as ``features
-[T, C, h, w]`` (THONet then skips the backbone).
+[T, C, h, w]`` (THONet then skips the backbone). The files hold them channels-last,
+``[T, h, w, C]`` (a ViT's token order, as the backbones emit them); what is read is a
+channels-last view ``[T, C, h, w]``, so the vertex encoder reads the map without a transposing
+copy (one such copy costs about as much as the whole bilinear gather on a CPU).
 
 Layout under ``data.feature_cache.dir``::
 
     <key>/manifest.json             written last: its presence means "complete"
     <key>/building.json             while a build runs (weights digest; lets a killed build resume)
-    <key>/sequences/<name>.npy      float16 [T, C, h, w], rows in the record's frame order
+    <key>/sequences/<name>.npy      float16 [T, h, w, C], rows in the record's frame order
 
 ``<key>`` is a hash of everything the features depend on (:func:`key_ingredients`): the
 backbone node of the recipe (defaults filled in) with a fingerprint (path, size, mtime) of its
@@ -45,7 +48,7 @@ from tho import registry
 from .collate import collate
 from .config import DataConfig
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: channels-last files [T, h, w, C] (1 held [T, C, h, w])
 MANIFEST = "manifest.json"
 BUILDING = "building.json"
 SEQUENCES = "sequences"
@@ -167,7 +170,7 @@ def _read_json(path: Path) -> Optional[dict]:
 
 # --------------------------------------------------------------------------- reading
 class FeatureStore:
-    """A complete cache folder: ``read(name, frame_ids) -> float16 [n, C, h, w]``.
+    """A complete cache folder: ``read(name, frame_ids) -> float16 [n, C, h, w]`` (channels-last).
 
     Sequence files are memory-mapped on first use (per process: DataLoader workers open their
     own maps), so a clip reads only its own rows.
@@ -206,7 +209,7 @@ class FeatureStore:
                     f"splits or dataset options); {BUILD_HINT}"
                 )
             path = _sequence_file(self.root, name)
-            expected = (len(self._frames[name]), *self.feature_shape)
+            expected = _file_shape(len(self._frames[name]), self.feature_shape)
             try:
                 array = np.load(path, mmap_mode="r")
             except (OSError, ValueError) as exc:
@@ -220,15 +223,18 @@ class FeatureStore:
         return self._open[name]
 
     def read(self, name: str, frame_ids: list[str]) -> np.ndarray:
-        """Features of the frames ``frame_ids`` of sequence ``name``: float16 ``[n, C, h, w]``."""
+        """Features of the frames ``frame_ids`` of sequence ``name``: float16 ``[n, C, h, w]``, a
+        channels-last view of the ``[n, h, w, C]`` rows read."""
         array, rows = self._array(name)
         try:
             index = np.array([rows[f] for f in frame_ids], dtype=np.int64)
         except KeyError as exc:
             raise KeyError(f"the feature cache {self.root} has no frame {exc.args[0]!r} of {name}; {BUILD_HINT}") from None
         if len(index) and np.all(np.diff(index) == 1):  # a clip: one contiguous read
-            return np.array(array[index[0] : index[-1] + 1])
-        return np.array(array[index])
+            rows_read = np.array(array[index[0] : index[-1] + 1])
+        else:
+            rows_read = np.array(array[index])
+        return rows_read.transpose(0, 3, 1, 2)
 
 
 def open_feature_cache(recipe: Any, backbone: Optional[torch.nn.Module] = None) -> FeatureStore:
@@ -251,14 +257,16 @@ def open_feature_cache(recipe: Any, backbone: Optional[torch.nn.Module] = None) 
 
 
 def collate_with_features(items: list[dict[str, Any]], pad_to: Optional[int] = None) -> dict[str, Any]:
-    """:func:`tho.data.collate` plus cached ``features [B, T, C, h, w]`` (zeros on padded frames)."""
+    """:func:`tho.data.collate` plus cached ``features [B, T, C, h, w]`` (zeros on padded frames),
+    kept channels-last like the items (no transposing copy)."""
     features = [item.pop("features") for item in items if "features" in item]
     if features and len(features) != len(items):
         raise ValueError("some clips of the batch have cached features and some do not")
     batch = collate(items, pad_to=pad_to)
     if features:
         T = batch["mask"].shape[1]
-        out = features[0].new_zeros((len(items), T, *features[0].shape[1:]))
+        C, h, w = features[0].shape[1:]
+        out = features[0].new_zeros((len(items), T, h, w, C)).permute(0, 1, 4, 2, 3)
         for b, f in enumerate(features):
             out[b, : f.shape[0]] = f
         batch["features"] = out
@@ -266,6 +274,12 @@ def collate_with_features(items: list[dict[str, Any]], pad_to: Optional[int] = N
 
 
 # --------------------------------------------------------------------------- building
+def _file_shape(frames: int, feature_shape: tuple[int, ...]) -> tuple[int, ...]:
+    """A sequence file's array shape, ``(T, h, w, C)``, from the features' ``(C, h, w)``."""
+    C, h, w = feature_shape
+    return (frames, h, w, C)
+
+
 def _sequence_file(root: Path, name: str) -> Path:
     return root / SEQUENCES / f"{name}.npy"
 
@@ -348,7 +362,7 @@ def build_feature_cache(
     # sequences finished by an interrupted build are kept
     done = {
         i for i, r in enumerate(records)
-        if feature_shape is not None and _complete_file(_sequence_file(root, r.name), (len(r), *feature_shape))
+        if feature_shape is not None and _complete_file(_sequence_file(root, r.name), _file_shape(len(r), feature_shape))
     }
     keys = [
         (i, s, min(chunk, len(r) - s)) for i, r in enumerate(records) if i not in done for s in range(0, len(r), chunk)
@@ -368,8 +382,8 @@ def build_feature_cache(
         if start == 0:
             feature_shape = tuple(feats.shape[1:])
             record = records[index]
-            writer = _SequenceWriter(_sequence_file(root, record.name), (len(record), *feature_shape))
-        writer.out[start : start + length] = feats
+            writer = _SequenceWriter(_sequence_file(root, record.name), _file_shape(len(record), feature_shape))
+        writer.out[start : start + length] = feats.transpose(0, 2, 3, 1)  # [n, h, w, C]
         bar.update(length)
         if start + length == len(records[index]):
             writer.finish()
@@ -386,6 +400,7 @@ def build_feature_cache(
             "weights_digest": digest,
             "backbone": type(backbone).__name__,
             "feature_shape": list(feature_shape),
+            "layout": "T h w C",
             "dtype": "float16",
             "sequences": {r.name: {"frames": list(r.frame_ids)} for r in records},
         },
