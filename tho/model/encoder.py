@@ -75,7 +75,8 @@ def point_mlp(mlp: MLP, sampled: torch.Tensor, xyz: torch.Tensor) -> torch.Tenso
     first = mlp.net[0]
     N, P, C = sampled.shape
     w_f, w_xyz = first.weight[:, :C], first.weight[:, C:]
-    out = torch.addmm(F.linear(xyz.reshape(N * P, 3), w_xyz, first.bias), sampled.reshape(N * P, C), w_f.t())
+    xyz_term = F.linear(xyz.reshape(N * P, 3).to(sampled.dtype), w_xyz, first.bias)
+    out = torch.addmm(xyz_term, sampled.reshape(N * P, C), w_f.t())  # += W_f f, in the same GEMM
     return mlp.net[1:](out.view(N, P, -1))
 
 
@@ -131,7 +132,8 @@ class VertexEncoder(nn.Module):
                 "set model.encoder.feature_stride to the stride the features were computed with"
             )
         p_pelvis = joints[:, 0]
-        feats = table_layout(feats, compute_dtype(feats.device, self.joint_mlp.last.weight.dtype))  # once, for all readers
+        dtype = compute_dtype(feats.device, self.joint_mlp.last.weight.dtype)
+        feats = table_layout(feats, dtype)  # once, for the pooling and all samplings
         init_R, init_T = self.object_init(feats, obj_mask, R_pelvis, p_pelvis)
         obj_verts = apply_rigid(obj_points, init_R, init_T)  # V^O [N, N_o, 3], world
         groups = [(joints, self.joint_mlp), (obj_verts, self.object_mlp)]

@@ -6,8 +6,9 @@ its centre at ``j``), values and gradients (to the features and to the points), 
 map as a channels-last table ``[N * h * w, C]``: every point is the ``per_sample_weights`` sum of
 its four neighbouring rows (``F.embedding_bag``), so each read is a contiguous run of ``C``
 numbers. ``grid_sample`` on a channels-first map strides by ``h * w`` between channels; for the
-vertex encoder's 517 points on a 1024-channel map that is 2.5x slower in fp32 and 7x in bf16 on
-CPU (``tools/bench_sampler.py``). A map whose memory is already channels-last (a ViT's token
+vertex encoder's 517 points on a 1024-channel map that is about 3x slower in fp32 and 7-11x in
+bf16 on one CPU core (``tools/bench_sampler.py``); on a channels-first map the gather pays a
+transposing copy first and is no faster than ``grid_sample``. A map whose memory is already channels-last (a ViT's token
 sequence viewed as ``[N, C, h, w]``) is read without a copy.
 
 Several point sets can share one gather (``bilinear_sample(feats, xy_a, xy_b)``): each comes
