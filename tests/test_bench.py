@@ -107,3 +107,13 @@ def test_gvhmr_result_round_trip(tmp_path):
     assert prior["global_orient"].shape == (5, 3, 3) and prior["body_pose"].shape == (5, 21, 3, 3)
     assert np.all(prior["transl"][:, 2] > 2.5)  # in front of the camera
     assert body.num_vertices == 6890 and body.num_joints == 52
+
+
+def test_measurement_subprocess_counts_live_memory(monkeypatch):
+    """Peak RSS is set against CUDA's allocated (live) memory: the subprocess makes glibc return
+    freed blocks to the OS, unless the caller chose a threshold."""
+    monkeypatch.delenv("MALLOC_MMAP_THRESHOLD_", raising=False)
+    assert bench._measure_env()["MALLOC_MMAP_THRESHOLD_"] == "65536"
+    monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "131072")
+    assert bench._measure_env()["MALLOC_MMAP_THRESHOLD_"] == "131072"
+    assert bench.machine_info(torch.device("cpu"))["malloc_mmap_threshold"] == "131072"

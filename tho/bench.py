@@ -22,7 +22,8 @@ better of the two; with ``--repeats N`` the fastest of N passes is reported), an
 memory of the inference phase: ``torch.cuda.max_memory_allocated`` on CUDA; on CPU the
 process's peak resident set (``VmHWM``,
 reset through ``/proc/self/clear_refs`` when inference starts), each measurement in a fresh
-subprocess so that no run inherits another's allocator state. fp32 and bf16 (autocast; the
+subprocess so that no run inherits another's allocator state, with glibc returning freed blocks
+to the OS (``MALLOC_MMAP_THRESHOLD_=65536`` unless set) so that RSS counts live memory. fp32 and bf16 (autocast; the
 DINOv3 backbone runs in the same precision) on CPU here and on CUDA when present. A table is
 printed and the figures are written as JSON (atomically).
 
@@ -188,6 +189,8 @@ def machine_info(device: torch.device) -> dict[str, Any]:
             "cpu": platform.processor() or platform.machine()}
     with contextlib.suppress(OSError):  # a shared machine's other work slows every figure down
         info["load_average_1min"] = os.getloadavg()[0]
+    if device.type == "cpu":  # what the peak RSS means depends on it (see _measure_env)
+        info["malloc_mmap_threshold"] = os.environ.get("MALLOC_MMAP_THRESHOLD_")
     with contextlib.suppress(OSError):  # no /proc (macOS, Windows): keep platform's name
         names = re.findall(r"model name\s*:\s*(.+)", Path("/proc/cpuinfo").read_text())
         if names:
@@ -636,6 +639,16 @@ def _skips(text: str) -> tuple[str, ...]:
     return items
 
 
+def _measure_env() -> dict[str, str]:
+    """The measurement subprocess's environment: glibc returns freed blocks above 64 KiB to the
+    OS (``MALLOC_MMAP_THRESHOLD_``, unless the caller set it), so that peak RSS counts what
+    inference holds, as CUDA's ``max_memory_allocated`` does, not freed heap glibc keeps (which
+    grows with run length: 1.2-1.3x from 1,430 to 14,300 frames in bf16, against 1.08x)."""
+    env = dict(os.environ)
+    env.setdefault("MALLOC_MMAP_THRESHOLD_", "65536")
+    return env
+
+
 def _measure_in_subprocess(args: argparse.Namespace, precision: str, frames: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="tho-bench-") as tmp:
         out = Path(tmp) / "one.json"
@@ -647,7 +660,7 @@ def _measure_in_subprocess(args: argparse.Namespace, precision: str, frames: int
             cmd += ["--recipe", args.recipe]
         if args.hop:
             cmd += ["--hop", str(args.hop)]
-        proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_measure_env())
         if proc.returncode != 0:
             raise RuntimeError(f"benchmark subprocess failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
         return json.loads(out.read_text())["runs"][0]
