@@ -24,7 +24,6 @@ from tho.model import (
     masked_average_pool,
     sample_features,
 )
-from tho.model.encoder import point_mlp
 from tho.model.object_init import cell_fractions
 from tho.nn import MLP, bilinear_sample
 from tho_plugins.spatial.scat import SCAT, SCATConfig
@@ -115,11 +114,11 @@ def test_bilinear_gather_serves_several_point_sets_at_once():
         bilinear_sample(feats, torch.zeros(3, 5, 2))
 
 
-def test_point_mlp_is_the_mlp_of_the_concatenation():
+def test_mlp_forward_concat_is_the_mlp_of_the_concatenation():
     torch.manual_seed(0)
     mlp = MLP(C + 3, D, D, layers=2)
     sampled, xyz = torch.randn(4, 11, C), torch.randn(4, 11, 3)
-    torch.testing.assert_close(point_mlp(mlp, sampled, xyz), mlp(torch.cat([sampled, xyz], dim=-1)))
+    torch.testing.assert_close(mlp.forward_concat(sampled, xyz), mlp(torch.cat([sampled, xyz], dim=-1)))
 
 
 @pytest.mark.parametrize("size,cells", [((32, 32), (4, 4)), ((30, 20), (7, 6)), ((9, 9), (9, 9))])

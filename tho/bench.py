@@ -316,8 +316,10 @@ class FrameSource:
         if features is not None:
             C, h = features
             # laid out as a ViT emits them: the token sequence viewed as a map (channels-last memory)
+            from tho.nn import tokens_as_map
+
             tokens = torch.randn(1, chunk, h * h, C, generator=g).to(device, features_dtype or torch.float32)
-            self.features = tokens.transpose(2, 3).unflatten(3, (h, h))  # [1, chunk, C, h, h]
+            self.features = tokens_as_map(tokens, (h, h))  # [1, chunk, C, h, h]
         self.sequence = {
             "obj_points": (0.15 * torch.randn(1, object_tokens, 3, generator=g)).to(device),
             "obj_verts": (0.15 * torch.randn(1, 1000, 3, generator=g)).to(device),

@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 
 from tho.model.object_init import cell_fractions
-from tho.nn import bilinear_sample
+from tho.nn import bilinear_sample, tokens_as_map
 
 
 def best_ms(methods: dict[str, Callable[[], torch.Tensor]], repeat: int) -> dict[str, float]:
@@ -57,7 +57,7 @@ def main() -> None:
     grid = ((xy + 0.5) / h * 2 - 1)[:, :, None]
     for dtype in (torch.float32, torch.bfloat16):
         tokens = torch.randn(N, h * h, C, generator=g).to(dtype)
-        channels_last = tokens.transpose(1, 2).unflatten(2, (h, h))  # a ViT's map: a view
+        channels_last = tokens_as_map(tokens, (h, h))  # a ViT's map: a view
         channels_first = channels_last.contiguous()
 
         def grid_sample() -> torch.Tensor:

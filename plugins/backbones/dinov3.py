@@ -19,6 +19,7 @@ from typing import Literal
 import torch
 from torch import nn
 
+from tho.nn import tokens_as_map
 from tho.registry import register
 
 from .dinov3_weights import VARIANTS, hf_config, load_dinov3
@@ -90,4 +91,4 @@ class DINOv3Backbone(nn.Module):
         with torch.no_grad():
             x = ((rgb - self.mean) / self.std).to(self.dtype)
             tokens = self.vit(pixel_values=x).last_hidden_state[:, self.num_prefix_tokens :]
-        return tokens.transpose(1, 2).unflatten(2, (H // self.stride, W // self.stride))
+        return tokens_as_map(tokens, (H // self.stride, W // self.stride))

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from tho.nn import TransformerLayer
+from tho.nn import TransformerLayer, tokens_as_map
 from tho.registry import register
 
 from .dinov3 import IMAGENET_MEAN, IMAGENET_STD
@@ -91,4 +91,4 @@ class StandinViT(nn.Module):
         x = x.flatten(2).transpose(1, 2) + sincos_2d(h, w, self.out_channels, x.device)
         for layer in self.layers:
             x = layer(x)
-        return self.norm(x).transpose(1, 2).unflatten(2, (h, w))  # channels-last memory, no copy
+        return tokens_as_map(self.norm(x), (h, w))

@@ -194,11 +194,9 @@ class StreamingTHO:
         gender = self._sequence.get("gender")
         if gender is None:
             raise ValueError("vertices=True needs the sequence's 'gender' [1] (index into GENDERS) in the first push")
-        device = out["pred_transl"].device.type
-        with torch.autocast(device_type=device, enabled=False):  # meshes in the body model's fp32
-            body = self.net.body_model(
-                out["pred_global_orient"], out["pred_body_pose"], out["pred_betas"], out["pred_transl"], gender
-            )
+        body = self.net.body_model(  # fp32 under autocast too (BodyModel.forward is full_precision)
+            out["pred_global_orient"], out["pred_body_pose"], out["pred_betas"], out["pred_transl"], gender
+        )
         meshes = {"pred_vertices": body.vertices, "pred_joints": body.joints}
         verts = self._sequence.get("obj_verts")
         if verts is not None:

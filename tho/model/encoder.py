@@ -17,9 +17,8 @@ outside the crop sample zeros (their coordinates still say where they are).
 
 Precision: the feature map is used in the compute dtype (autocast's, else the MLPs'), cast once
 and shared by the object pooling and the three samplings; projections and poses stay fp32
-(:func:`tho.geometry.full_precision`). Each point MLP's first layer takes the sampled features
-and the ``(x, y, z)`` through the two column blocks of its ``[D, C + 3]`` weight
-(``W_f f + W_xyz xyz + b``, one GEMM accumulating onto the other): the same layer as on the
+(:func:`tho.geometry.full_precision`). Each point MLP takes the sampled features and the
+``(x, y, z)`` through :meth:`tho.nn.MLP.forward_concat`: the same layer as on the
 concatenation, without writing the ``[N, P, C + 3]`` concatenation.
 """
 
@@ -29,7 +28,6 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple, Optional
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from tho.geometry import apply_rigid, project
@@ -67,17 +65,6 @@ def sample_features(feats: torch.Tensor, K_crop: torch.Tensor, points: torch.Ten
     """Bilinear samples of ``feats [N, C, h, w]`` at the projections of ``points [N, P, 3]``
     with ``K_crop [N, 3, 3]`` -> ``[N, P, C]``."""
     return bilinear_sample(feats, _cells(K_crop, points, stride))[0]
-
-
-def point_mlp(mlp: MLP, sampled: torch.Tensor, xyz: torch.Tensor) -> torch.Tensor:
-    """``mlp(cat([sampled, xyz], -1))`` for ``sampled [N, P, C]``, ``xyz [N, P, 3]`` without
-    the concatenation: the first layer's weight is applied in its two column blocks."""
-    first = mlp.net[0]
-    N, P, C = sampled.shape
-    w_f, w_xyz = first.weight[:, :C], first.weight[:, C:]
-    xyz_term = F.linear(xyz.reshape(N * P, 3).to(sampled.dtype), w_xyz, first.bias)
-    out = torch.addmm(xyz_term, sampled.reshape(N * P, C), w_f.t())  # += W_f f, in the same GEMM
-    return mlp.net[1:](out.view(N, P, -1))
 
 
 def table_layout(feats: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
@@ -144,6 +131,6 @@ class VertexEncoder(nn.Module):
         tokens = []
         for (points, mlp), f in zip(groups, sampled):
             xyz = points - p_pelvis[:, None] if self.cfg.xyz_frame == "pelvis" else points
-            tokens.append(point_mlp(mlp, f, xyz))
+            tokens.append(mlp.forward_concat(f, xyz))
         human = tokens.pop(0) if self.human_mlp is not None else None
         return EncodedFrame(human=human, joints=tokens[0], object=tokens[1], init_R=init_R, init_T=init_T)

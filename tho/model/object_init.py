@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from tho.geometry import full_precision, rot6d_to_matrix
-from tho.nn import MLP
+from tho.nn import MLP, map_as_tokens
 
 IDENTITY_6D = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # tho.geometry.matrix_to_rot6d(I)
 
@@ -71,7 +71,7 @@ def masked_average_pool(feats: torch.Tensor, mask: torch.Tensor, eps: float = 1e
     """
     w = cell_fractions(mask, feats.shape[-2:]).to(feats.device)  # [N, h * w]
     # a batched mat-vec on the [N, h * w, C] view (no copy for either memory format)
-    num = torch.bmm(w[:, None].to(feats.dtype), feats.flatten(2).transpose(1, 2))[:, 0]  # [N, C]
+    num = torch.bmm(w[:, None].to(feats.dtype), map_as_tokens(feats))[:, 0]  # [N, C]
     return num / w.sum(dim=1, keepdim=True).clamp(min=eps).to(num.dtype)
 
 

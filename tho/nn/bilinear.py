@@ -23,6 +23,17 @@ import torch.nn.functional as F
 _CORNERS = ((0, 0), (1, 0), (0, 1), (1, 1))  # (dx, dy) of the four neighbours
 
 
+def tokens_as_map(tokens: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """A ViT's patch tokens ``[..., h * w, C]`` as a map ``[..., C, h, w]``: a view, with the
+    channels innermost in memory (what :func:`bilinear_sample` reads without a copy)."""
+    return tokens.transpose(-1, -2).unflatten(-1, size)
+
+
+def map_as_tokens(feats: torch.Tensor) -> torch.Tensor:
+    """``feats [N, C, h, w]`` as rows ``[N, h * w, C]``: a view (no copy for either memory format)."""
+    return feats.flatten(2).transpose(1, 2)
+
+
 def _corners(xy: torch.Tensor, h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Flat cell index ``[N, P, 4]`` (within one map) and bilinear weight ``[N, P, 4]`` of the
     four neighbours of ``xy [N, P, 2]``; neighbours outside the map (and non-finite points)
@@ -49,7 +60,7 @@ def bilinear_sample(feats: torch.Tensor, *xy: torch.Tensor) -> tuple[torch.Tenso
     if not xy:
         raise ValueError("bilinear_sample needs at least one point set")
     N, C, h, w = feats.shape
-    table = feats.flatten(2).transpose(1, 2).reshape(N * h * w, C)  # a view when channels-last
+    table = map_as_tokens(feats).reshape(N * h * w, C)  # a view when channels-last
     base = torch.arange(N, device=feats.device).view(N, 1, 1) * (h * w)
     indices, weights, sizes = [], [], []
     for points in xy:

@@ -9,6 +9,7 @@ parameter heads) and every transformer "FFN" (an MLP with a 4x hidden width) is 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -53,3 +54,15 @@ class MLP(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
+
+    def forward_concat(self, x: torch.Tensor, extra: torch.Tensor) -> torch.Tensor:
+        """``self(cat([x, extra], -1))`` for ``x [..., C]``, ``extra [..., E]`` without writing the
+        concatenation: the first layer applies its two column blocks, ``W_x x + W_e extra + b``,
+        in one GEMM accumulating onto the ``extra`` term (the vertex encoder's ``[P, C + 3]``
+        inputs, with ``C = 1024``, would otherwise be copied once more per point)."""
+        first = self.net[0]
+        C = x.shape[-1]
+        lead = x.shape[:-1]
+        x2, e2 = x.reshape(-1, C), extra.reshape(-1, extra.shape[-1]).to(x.dtype)
+        out = torch.addmm(F.linear(e2, first.weight[:, C:], first.bias), x2, first.weight[:, :C].t())
+        return self.net[1:](out.view(*lead, -1))
