@@ -280,16 +280,21 @@ def test_heads_start_at_the_prior_and_compose_corrections():
     for k, ref in (("global_orient", go), ("body_pose", bp), ("betas", betas), ("transl", transl)):
         torch.testing.assert_close(out[k], ref)
     R0, T0 = roma.random_rotmat((2, 3)), torch.randn(2, 3, 3)
-    o = obj(x, R0, T0)
-    torch.testing.assert_close(o["obj_R"], R0)
-    torch.testing.assert_close(o["obj_T"], T0)
-
-    torch.nn.init.normal_(obj.mlp.last.weight, std=0.1)
-    o = obj(x, R0, T0)
-    delta = obj.mlp(x)
-    torch.testing.assert_close(o["obj_R"], R0 @ rot6d_to_matrix(obj.identity_6d + delta[..., :6]))
-    torch.testing.assert_close(o["obj_T"], T0 + delta[..., 6:])
-    torch.testing.assert_close(o["obj_R_6d"], matrix_to_rot6d(o["obj_R"]))
-    assert roma.is_rotation_matrix(o["obj_R"], epsilon=1e-5)
+    for reference in ("pelvis", "init"):
+        obj = ObjectHead(D, HeadsConfig(object_reference=reference))
+        o = obj(x, R0, T0)  # untrained: exactly the reference pose
+        torch.testing.assert_close(o["obj_R"], R0)
+        torch.testing.assert_close(o["obj_T"], T0)
+        torch.nn.init.normal_(obj.mlp.last.weight, std=0.1)
+        o = obj(x, R0, T0)
+        delta = obj.mlp(x)
+        torch.testing.assert_close(o["obj_R"], R0 @ rot6d_to_matrix(obj.identity_6d + delta[..., :6]))
+        # pelvis: the translation is given in the reference frame; init: added in the world
+        offset = (R0 @ delta[..., 6:, None])[..., 0] if reference == "pelvis" else delta[..., 6:]
+        torch.testing.assert_close(o["obj_T"], T0 + offset)
+        torch.testing.assert_close(o["obj_R_6d"], matrix_to_rot6d(o["obj_R"]))
+        assert roma.is_rotation_matrix(o["obj_R"], epsilon=1e-5)
+    with pytest.raises(ValueError, match="object_reference"):
+        ObjectHead(D, HeadsConfig(object_reference="world"))
     with pytest.raises(ValueError, match="num_betas"):
         human(x, go, bp, torch.randn(2, 3, 16), transl)

@@ -108,12 +108,31 @@ def test_untrained_network_reproduces_the_prior_and_the_initialisation():
     out = net(batch)
     for k in ("global_orient", "body_pose", "betas", "transl"):
         torch.testing.assert_close(out[f"pred_{k}"], batch[f"prior_{k}"])
-    torch.testing.assert_close(out["pred_obj_R"], out["init_obj_R"])
-    torch.testing.assert_close(out["pred_obj_T"], out["init_obj_T"])
-    # the untrained initialiser: object at the prior pelvis, with its orientation
+    # the untrained initialiser and object head: object at the prior pelvis, with its orientation
     pelvis = net.prior_geometry(batch)["joints"][:, :, 0]
-    torch.testing.assert_close(out["init_obj_R"], batch["prior_global_orient"])
-    torch.testing.assert_close(out["init_obj_T"], pelvis)
+    for k in ("pred_obj", "init_obj"):
+        torch.testing.assert_close(out[f"{k}_R"], batch["prior_global_orient"])
+        torch.testing.assert_close(out[f"{k}_T"], pelvis)
+
+
+@pytest.mark.parametrize("reference", ["pelvis", "init"])
+def test_object_head_reads_its_reference_from_the_prior_pelvis_or_the_initialisation(reference):
+    """The pelvis-frame head never sees the per-frame initialisation except through the tokens;
+    the init-relative head adds its correction to it."""
+    net = wake_up(make_net(heads={"object_reference": reference})).eval()
+    torch.nn.init.normal_(net.object_head.mlp.last.weight, std=0.1)
+    batch = make_batch()
+    per_frame = net.encode_frames(batch)
+    f_hat = net.temporal(per_frame["tokens"], per_frame["mask"])
+    out = net.decode(f_hat, per_frame)
+    moved = dict(per_frame, init_obj_T=per_frame["init_obj_T"] + 1.0)  # same tokens, other init
+    out2 = net.decode(f_hat, moved)
+    if reference == "pelvis":
+        torch.testing.assert_close(out2["pred_obj_T"], out["pred_obj_T"])
+        moved = dict(per_frame, prior_pelvis=per_frame["prior_pelvis"] + 1.0)
+        torch.testing.assert_close(net.decode(f_hat, moved)["pred_obj_T"], out["pred_obj_T"] + 1.0)
+    else:
+        torch.testing.assert_close(out2["pred_obj_T"], out["pred_obj_T"] + 1.0)
 
 
 def test_padded_frames_do_not_change_real_outputs():

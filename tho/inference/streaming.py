@@ -38,7 +38,8 @@ from .windows import full_lookahead, input_span, receptive_field
 # leave them out
 SEQUENCE_KEYS = ("obj_points", "gender", "image_size", "obj_verts", "obj_verts_mask")
 # what the heads need per frame besides the tokens: THONet.encode_frames' outputs
-_FRAME_KEYS = ("init_obj_R", "init_obj_T", "prior_global_orient", "prior_body_pose", "prior_betas", "prior_transl")
+_FRAME_KEYS = ("init_obj_R", "init_obj_T", "prior_global_orient", "prior_body_pose", "prior_betas", "prior_transl",
+               "prior_pelvis")
 
 
 class StreamingTHO:

@@ -7,9 +7,22 @@ Lightweight MLPs decode the temporally coherent tokens ``f^token_hat [B, T, D]``
   ``beta`` and translation;
 - the object head into the object's rotation and translation.
 
-Both predict a correction, not the quantity itself. The human prior (GVHMR) is already a good
-world-grounded estimate and THO's job is to refine it with interaction cues; likewise the object
-head refines the vertex encoder's initialisation. Rotations compose on the right,
+Both predict a correction of a smooth reference, not the quantity itself. The human prior
+(GVHMR) is already a good world-grounded estimate and THO's job is to refine it with interaction
+cues. The object head (``object_reference``):
+
+- ``"pelvis"`` (default): the object pose relative to the prior's pelvis frame, decoded from the
+  temporally refined token alone -- ``R = R_pelvis R_delta``, ``T = R_pelvis T_delta + p_pelvis``
+  -- the parametrisation of the vertex encoder's initialiser, so the head regresses the whole
+  pose ("the object branch predicts the absolute 6-DoF pose trajectory", Sec. 3.4) from the token
+  that went through TIAT. The per-frame initialisation only places the points the encoder samples
+  at (and reaches the token through their features); nothing of it bypasses TIAT.
+- ``"init"``: a correction of the per-frame initialisation (``R = R_init R_delta``, ``T = T_init
+  + T_delta``). Measured worse: the initialisation is one frame's masked pool, so its frame-to-
+  frame noise reaches the output without passing through the temporal block (on the demo the
+  object's acceleration error grew 4x with training; docs/results/diagnosis.md).
+
+Rotations compose on the right,
 ``R = R_start @ R_delta`` with ``R_delta`` decoded from 6-D as ``identity_6d + output``
 (Gram-Schmidt, :func:`tho.geometry.rot6d_to_matrix`); ``beta`` and translations are additive.
 The last layer of each head is zero-initialised (weight and bias), so the untrained network
@@ -21,7 +34,7 @@ gradient on the very first step; the rest of the network does from the second st
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Literal, Optional
 
 import torch
 from torch import nn
@@ -39,6 +52,8 @@ class HeadsConfig:
     hidden: Optional[int] = None  # hidden width; None = the model width
     layers: int = 2
     num_betas: int = 10
+    # what the object head corrects: the prior pelvis frame (smooth) or the per-frame initialisation
+    object_reference: Literal["pelvis", "init"] = "pelvis"
 
 
 @full_precision  # rotation products in fp32 under autocast
@@ -83,16 +98,28 @@ class HumanHead(nn.Module):
         }
 
 
+@full_precision
+def _in_frame(R_ref: torch.Tensor, p_ref: torch.Tensor, d_transl: torch.Tensor) -> torch.Tensor:
+    """``R_ref d + p_ref``: a translation given in the reference frame, in the world."""
+    return (R_ref @ d_transl[..., None].to(R_ref.dtype))[..., 0] + p_ref
+
+
 class ObjectHead(nn.Module):
-    """Token -> object rotation and translation as a correction of the initialisation."""
+    """Token -> object rotation and translation in the world, as a correction of a reference
+    pose (``cfg.object_reference``; see the module docstring)."""
 
     def __init__(self, dim: int, cfg: HeadsConfig):
         super().__init__()
+        if cfg.object_reference not in ("pelvis", "init"):
+            raise ValueError(f"model.heads.object_reference must be 'pelvis' or 'init', got {cfg.object_reference!r}")
+        self.reference = cfg.object_reference
         self.mlp = MLP(dim, cfg.hidden or dim, 9, layers=cfg.layers, zero_init_last=True)
         self.register_buffer("identity_6d", torch.tensor(IDENTITY_6D), persistent=False)
 
-    def forward(self, x: torch.Tensor, init_R: torch.Tensor, init_T: torch.Tensor) -> dict[str, torch.Tensor]:
-        """``x [B, T, D]``, ``init_R [B, T, 3, 3]``, ``init_T [B, T, 3]`` (world)."""
+    def forward(self, x: torch.Tensor, ref_R: torch.Tensor, ref_T: torch.Tensor) -> dict[str, torch.Tensor]:
+        """``x [B, T, D]``; the reference ``ref_R [B, T, 3, 3]``, ``ref_T [B, T, 3]`` (world): the
+        prior pelvis rotation and position (``"pelvis"``) or the initialisation (``"init"``)."""
         d_rot, d_transl = self.mlp(x).split([6, 3], dim=-1)
-        R = _compose(init_R, d_rot, self.identity_6d)
-        return {"obj_R": R, "obj_T": init_T + d_transl, "obj_R_6d": matrix_to_rot6d(R)}
+        R = _compose(ref_R, d_rot, self.identity_6d)
+        T = _in_frame(ref_R, ref_T, d_transl) if self.reference == "pelvis" else ref_T + d_transl
+        return {"obj_R": R, "obj_T": T, "obj_R_6d": matrix_to_rot6d(R)}

@@ -5,8 +5,8 @@ Vertex Encoder (Sec. 3.2) turns the prior human vertices and joints and the init
 points into tokens ``F^H, F^J, F^O``; the spatial block (SCAT, Sec. 3.3) refines the object
 tokens into ``f^O``; the global motion tokenizer (Sec. 3.4) fuses them with the global context
 into ``f^token_t``. Over time, the temporal block (TIAT, Sec. 3.4) gives ``f^token_hat_t``, and
-the heads decode SMPL parameters and the object pose as corrections of the prior and of the
-initialisation (:mod:`.heads`).
+the heads decode SMPL parameters as corrections of the prior and the object pose in the prior's
+pelvis frame (:mod:`.heads`).
 
 The backbone, spatial and temporal blocks are plugins (``model.backbone``, ``model.spatial``,
 ``model.temporal`` of a recipe); the rest is configured by :class:`THONetConfig`.
@@ -197,6 +197,7 @@ class THONet(nn.Module):
         Returns ``tokens [B, T, D]`` (``f^token_t``), the object initialisation ``init_obj_R
         [B, T, 3, 3]`` and ``init_obj_T [B, T, 3]``, the prior parameters the human head corrects
         (``prior_global_orient``, ``prior_body_pose``, ``prior_betas``, ``prior_transl``), the
+        prior pelvis ``prior_pelvis [B, T, 3]`` (the object head's reference), the
         padding ``mask [B, T]`` and, with ``return_attention``, ``hi_attention``. No frame
         depends on another here, so a sequence may be encoded in any split into frame chunks.
         """
@@ -213,6 +214,7 @@ class THONet(nn.Module):
         }
         tokens, init_R, init_T, attention = self._frame_tokens(batch, prior, params, mask, return_attention)
         out = {"tokens": tokens, "init_obj_R": init_R, "init_obj_T": init_T, "mask": mask}
+        out["prior_pelvis"] = prior["joints"][:, :, 0]  # [B, T, 3]: the object head's reference
         out.update({f"prior_{k}": v for k, v in params.items()})
         if attention is not None:
             out["hi_attention"] = attention
@@ -225,7 +227,10 @@ class THONet(nn.Module):
             f_hat, per_frame["prior_global_orient"], per_frame["prior_body_pose"], per_frame["prior_betas"],
             per_frame["prior_transl"],
         )
-        obj = self.object_head(f_hat, per_frame["init_obj_R"], per_frame["init_obj_T"])
+        if self.object_head.reference == "pelvis":
+            obj = self.object_head(f_hat, per_frame["prior_global_orient"], per_frame["prior_pelvis"])
+        else:
+            obj = self.object_head(f_hat, per_frame["init_obj_R"], per_frame["init_obj_T"])
         out = {f"pred_{k}": v for k, v in {**human, **obj}.items()}
         out["init_obj_R"], out["init_obj_T"] = per_frame["init_obj_R"], per_frame["init_obj_T"]
         if "hi_attention" in per_frame:
