@@ -11,6 +11,13 @@
 - ``L_acc = sum_e 0.5 |v^e - v_gt^e| + 0.1 |a^e - a_gt^e| + w_reg^e |a^e|`` on vertex velocities
   (first difference) and accelerations (second difference), ``w_reg^h = 1.0``, ``w_reg^o = 0.5``.
 
+One term is not in the supplementary's list: ``init_o``, L1 on the object vertices placed by the
+vertex encoder's initialiser (Sec. 3.2: "an MLP decoder to regress the initial object rotation
+and translation"; the paper gives that regression no loss of its own). With the object head in
+the pelvis frame (``model.heads.object_reference``) the initialiser only decides where the
+encoder samples the object, and without this term it would learn that only through the sampled
+points' coordinates. Its weight (``loss.init_o``, 1.0) is the project's; 0 turns it off.
+
 "L1" is the mean absolute error over the real (unpadded) elements. Each term is returned on its
 own (unweighted) so that it can be logged; the weights come from the recipe's ``loss:`` section.
 """
@@ -45,6 +52,7 @@ class LossConfig:
     vel_o: float = 0.5
     acc_o: float = 0.1
     reg_o: float = 0.5
+    init_o: float = 1.0  # not in the paper: the initialiser's own regression (module docstring)
 
 
 def masked_l1(pred: torch.Tensor, gt: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
@@ -117,7 +125,8 @@ def tho_loss(
 
     ``pred`` and ``gt`` hold: ``global_orient [B,T,3,3]``, ``body_pose [B,T,21,3,3]``,
     ``betas [B,T,10]``, ``transl [B,T,3]``, ``obj_R [B,T,3,3]``, ``obj_T [B,T,3]``,
-    ``verts_h [B,T,Vh,3]``, ``joints [B,T,J,3]``, ``verts_o [B,T,Vo,3]``.
+    ``verts_h [B,T,Vh,3]``, ``joints [B,T,J,3]``, ``verts_o [B,T,Vo,3]``; ``pred`` may hold
+    ``init_verts_o [B,T,Vo,3]`` (the initialiser's object vertices, term ``init_o``).
     ``mask [B,T]`` (True = real frame), ``obj_verts_mask [B,Vo]`` (padding of object templates).
     """
     m = mask
@@ -135,6 +144,8 @@ def tho_loss(
     terms["verts_o"] = masked_l1(pred["verts_o"], gt["verts_o"], vo_w)
     terms["joints"] = masked_l1(pred["joints"], gt["joints"], m)
     terms["edge"] = masked_l1(edge_lengths(pred["verts_h"], human_edges), edge_lengths(gt["verts_h"], human_edges), m)
+    if "init_verts_o" in pred:  # the initialiser's regression (module docstring)
+        terms["init_o"] = masked_l1(pred["init_verts_o"], gt["verts_o"], vo_w)
     rel = lambda d: d["obj_T"] - d["joints"][:, :, 0]  # noqa: E731 -- pelvis -> object centre
     terms["rel_dist"] = masked_l1(rel(pred), rel(gt), m)
 

@@ -71,6 +71,8 @@ class THOSystem(L.LightningModule):
             "joints": ph.joints,
             "verts_o": apply_rigid(obj_v, out["pred_obj_R"], out["pred_obj_T"]),
         }
+        if "init_obj_R" in out:
+            pred["init_verts_o"] = apply_rigid(obj_v, out["init_obj_R"], out["init_obj_T"])
         if "gt_transl" not in batch:
             return pred, None
         with torch.no_grad():
