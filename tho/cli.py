@@ -24,6 +24,16 @@ def _add_run_args(p: argparse.ArgumentParser, ckpt_help: str, target_required: b
     p.add_argument("--ckpt", default=None, help=ckpt_help)
 
 
+def _seed_list(text: str) -> list[int]:
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected integers separated by commas, e.g. 1,2,3; got {text!r}") from None
+    if not seeds:
+        raise argparse.ArgumentTypeError("expected at least one seed, e.g. 1,2,3")
+    return seeds
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="tho", description="THO: real-time 4D human-object interaction reconstruction.")
     sub = ap.add_subparsers(dest="verb", metavar="VERB")
@@ -112,11 +122,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="run a list/grid of trials (ablations) and collect the tables",
                        description="Run every trial of a sweep file as its own process and run directory; "
-                       "rerunning resumes (finished trials are skipped). Writes ablation_table.md/.csv/.png.")
+                       "rerunning resumes (finished trials are skipped). Writes ablation_table.md/.csv/.png "
+                       "(mean ± std over seeds), ablation_trials.csv and, with claims, ablation_claims.md.")
     p.add_argument("sweep", metavar="SWEEP.yaml")
     p.add_argument("overrides", nargs="*", metavar="k=v", help="overrides applied to every trial")
     p.add_argument("--out", default=None, help="sweep directory (default runs/sweeps/<sweep name>)")
-    p.add_argument("--max-parallel", type=int, default=1, help="trials run at once")
+    p.add_argument("--max-parallel", type=int, default=1, help="runs at once (each seed of a trial is a run)")
+    p.add_argument("--seeds", type=_seed_list, default=None, metavar="S1,S2,...",
+                   help="run every trial once per seed (replaces the sweep file's `seeds:`), e.g. 1,2,3")
     p.add_argument("--demo", action="store_true", help="run the sweep at demo scale (its `demo:` section)")
     p.add_argument("--dry-run", action="store_true", help="list the trials and their state only")
     p.add_argument("--collect", action="store_true", help="only rebuild the tables from finished trials")
@@ -309,9 +322,10 @@ def cmd_sweep(args) -> int:
     name = (yaml_load(path.read_text()) or {}).get("name", path.stem) if path.is_file() else path.stem
     out = Path(args.out) if args.out else Path("runs") / "sweeps" / (f"{name}-demo" if args.demo else name)
     if args.collect:
-        collect(path, out)
+        collect(path, out, seeds=args.seeds)
         return 0
-    run_sweep(path, out, max_parallel=args.max_parallel, demo=args.demo, extra=args.overrides, dry_run=args.dry_run)
+    run_sweep(path, out, max_parallel=args.max_parallel, demo=args.demo, extra=args.overrides, dry_run=args.dry_run,
+              seeds=args.seeds)
     print(f"[tho] sweep directory: {out}")
     return 0
 

@@ -7,20 +7,35 @@ A sweep file::
       - {name: full,    recipe: ../full.yaml}
       - {name: wo_scat, recipe: ../ablations/wo_scat.yaml,
          demo_overrides: [model.spatial.heads=4]}   # extra overrides at demo scale only
+    seeds: [1, 2, 3]              # optional: every trial once per seed (override seed=<s>)
     grid:                         # optional: every trial x every combination of these overrides
-      seed: [1, 2]
+      model.temporal.window: [32, 64]               # (`grid: {seed: [...]}` is the same as `seeds:`)
     overrides: []                 # applied to every trial
+    untrained: full               # whose untrained network is the `untrained` row (default: the
+                                  # first trial; `false`: none)
     demo:                         # `--demo`: the same trials at demo scale on the synthetic world
       base: ../demo.yaml          # each trial's own keys (its delta over its base) go on top
       overrides: []
     table:                        # layout of ablation_table.md (rows = trial names, like the paper)
       - {title: "Table 2: SCAT", rows: [wo_scat, w_or, full], columns: [cd_h, cd_o, cd_c, v2v]}
+    claims:                       # checked against the seeds' spread -> ablation_claims.md
+      - {better: full, worse: wo_scat, metric: cd_o}
 
-Every trial runs ``tho fit`` then ``tho test --ckpt best`` (``last`` when the trial never
-validated) in ``OUT/<trial>``. A killed sweep is
-resumed by running the same command: finished trials (with ``test/results.json``) are skipped, a
-trial killed during training continues from its ``last.ckpt``. Afterwards the test results are
-collected into ``ablation_table.md`` / ``.csv`` and a bar chart ``ablation_table.png``.
+Layout: a trial (a table row: the trial's name, plus ``__<key>=<value>`` per grid key) runs in
+``OUT/<trial>``; with seeds, once per seed in ``OUT/<trial>/seed=<s>``. ``--seeds 1,2,3`` replaces
+the file's seeds. Each run does ``tho fit``, then (for the ``untrained`` trial) ``tho test --ckpt
+untrained`` into ``test_untrained/``, then ``tho test --ckpt best`` (``last`` when it never
+validated). A killed sweep is resumed by running the same command: finished runs (with
+``test/results.json``, and ``test_untrained/results.json`` where wanted) are skipped, a run killed
+during training continues from its ``last.ckpt``. ``--max-parallel`` counts runs (seeds included).
+
+Afterwards the results are collected: per row and metric the mean, the sample std (ddof=1; none
+for a single seed) and the number of seeds n go to ``ablation_table.md`` / ``.csv`` and the bar
+chart ``ablation_table.png`` (error bars: std); every run's own values go to
+``ablation_trials.csv``. A table row that names no trial is warned about. A claim "A better than
+B on m" holds when ``mean_A < mean_B`` (every metric is an error: lower is better) and
+``|mean_A - mean_B| > 2 * sqrt(std_A**2 + std_B**2)``; it cannot hold with fewer than 2 seeds.
+The verdicts go to ``ablation_claims.md``.
 """
 
 from __future__ import annotations
@@ -29,7 +44,9 @@ import csv
 import io
 import itertools
 import json
+import math
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -43,13 +60,42 @@ from .run import atomic_write_text
 
 METRIC_LABELS = {"cd_h": "CD_h", "cd_o": "CD_o", "cd_c": "CD_c", "v2v": "V2V", "acc_h": "Acc_h", "acc_o": "Acc_o"}
 ALL_METRICS = list(METRIC_LABELS)
+KEYS = ("name", "trials", "seeds", "grid", "overrides", "untrained", "demo", "table", "claims")
+UNTRAINED = "untrained"  # the row label of the untrained network
+UNTRAINED_DIR = "test_untrained"  # where `tho test --ckpt untrained` writes inside a run directory
 
 
 @dataclass
 class Trial:
-    name: str
+    name: str  # run directory relative to the sweep directory: ``<row>`` or ``<row>/seed=<s>``
     recipe: Path
     overrides: list[str] = field(default_factory=list)
+    row: str = ""  # the table row it belongs to (its name without the seed)
+    seed: int | None = None
+    untrained: bool = False  # also evaluate its untrained network (the `untrained` row)
+
+    def __post_init__(self) -> None:
+        self.row = self.row or self.name
+
+
+@dataclass
+class Sweep:
+    path: Path
+    trials: list[Trial]
+    rows: list[str]  # trial rows in file order
+    seeds: list[int] | None
+    untrained: str | None  # the row whose untrained network is evaluated
+    tables: list[dict]
+    claims: list[dict]
+
+
+@dataclass
+class Stat:
+    """One row's metric over its seeds."""
+
+    mean: float
+    std: float | None  # sample std (ddof=1); None with a single value
+    n: int
 
 
 def _read(path: Path) -> dict:
@@ -58,10 +104,19 @@ def _read(path: Path) -> dict:
     data = yaml_load(path.read_text()) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a sweep file must be a mapping")
-    unknown = set(data) - {"name", "trials", "grid", "overrides", "demo", "table"}
+    unknown = set(data) - set(KEYS)
     if unknown:
-        raise ConfigError(f"{path}: unknown sweep keys {sorted(unknown)}; valid: name, trials, grid, overrides, demo, table")
+        raise ConfigError(f"{path}: unknown sweep keys {sorted(unknown)}; valid: {', '.join(KEYS)}")
     return data
+
+
+def _seed_list(value, where: str) -> list[int]:
+    # bool is an int in Python; `seeds: [true]` is a typo, not seed 1
+    if not isinstance(value, list) or not value or not all(isinstance(s, int) and not isinstance(s, bool) for s in value):
+        raise ConfigError(f"{where} must be a non-empty list of integers, got {value!r}")
+    if len(set(value)) != len(value):
+        raise ConfigError(f"{where} lists a seed twice: {value}")
+    return list(value)
 
 
 def _demo_recipe(trial_recipe: Path, demo_base: Path, work: Path) -> Path:
@@ -84,7 +139,9 @@ def _demo_recipe(trial_recipe: Path, demo_base: Path, work: Path) -> Path:
     return out
 
 
-def expand(path: Path, *, demo: bool, extra: list[str], work: Path) -> list[Trial]:
+def load_sweep(path: Path, *, demo: bool = False, extra: list[str] = (), work: Path | None = None,
+               seeds: list[int] | None = None) -> Sweep:
+    """The sweep file expanded into runs; ``seeds`` (``--seeds``) replaces the file's seeds."""
     spec = _read(path)
     here = path.parent
     trials_spec = spec.get("trials") or []
@@ -94,9 +151,26 @@ def expand(path: Path, *, demo: bool, extra: list[str], work: Path) -> list[Tria
     demo_spec = spec.get("demo") or {}
     if demo and not demo_spec.get("base"):
         raise ConfigError(f"{path}: --demo needs a 'demo: {{base: RECIPE}}' section")
-    grid = spec.get("grid") or {}
+    grid = dict(spec.get("grid") or {})
+    # `grid: {seed: [...]}` is the older spelling of `seeds:`: the same runs, aggregated per row
+    file_seeds = None
+    if "seed" in grid:
+        if "seeds" in spec:
+            raise ConfigError(f"{path}: give the seeds once, as 'seeds:' or as 'grid: {{seed: ...}}', not both")
+        file_seeds = _seed_list(grid.pop("seed"), f"{path}: 'grid.seed'")
+    elif "seeds" in spec:
+        file_seeds = _seed_list(spec["seeds"], f"{path}: 'seeds'")
+    seeds = _seed_list(list(seeds), "--seeds") if seeds is not None else file_seeds
+    if seeds is not None:
+        trial_ov = [o for t in trials_spec if isinstance(t, dict) for o in (t.get("overrides") or [])
+                    + (t.get("demo_overrides") or [])]
+        clash = [o for o in [*common, *(demo_spec.get("overrides") or []), *trial_ov, *extra]
+                 if str(o).split("=", 1)[0].strip() == "seed"]
+        if clash:
+            raise ConfigError(f"{path}: the sweep sets the seeds, so overrides may not: drop {clash}")
     combos = [dict(zip(grid, vals)) for vals in itertools.product(*grid.values())] if grid else [{}]
     out: list[Trial] = []
+    rows: list[str] = []
     for t in trials_spec:
         if not isinstance(t, dict) or "name" not in t or "recipe" not in t:
             raise ConfigError(f"{path}: each trial needs 'name' and 'recipe', got {t!r}")
@@ -104,23 +178,64 @@ def expand(path: Path, *, demo: bool, extra: list[str], work: Path) -> list[Tria
         if not recipe.is_file():
             raise ConfigError(f"{path}: trial {t['name']!r}: recipe {recipe} does not exist")
         if demo:
+            if work is None:
+                raise ValueError("load_sweep(demo=True) needs work=: where the demo recipes are written")
             work.mkdir(parents=True, exist_ok=True)
             recipe = _demo_recipe(recipe, (here / demo_spec["base"]).resolve(), work)
         for combo in combos:
-            suffix = "".join(f"__{k.split('.')[-1]}={v}" for k, v in combo.items())
+            row = f"{t['name']}" + "".join(f"__{k.split('.')[-1]}={v}" for k, v in combo.items())
+            rows.append(row)
             ov = common + list(t.get("overrides") or [])
             if demo:
                 ov += list(demo_spec.get("overrides") or []) + list(t.get("demo_overrides") or [])
             ov += [f"{k}={v}" for k, v in combo.items()] + list(extra)
-            out.append(Trial(f"{t['name']}{suffix}", recipe, ov))
-    names = [t.name for t in out]
-    if len(set(names)) != len(names):
-        raise ConfigError(f"{path}: trial names are not unique: {names}")
-    return out
+            for s in seeds or [None]:
+                name = row if s is None else f"{row}/seed={s}"
+                out.append(Trial(name, recipe, ov + ([f"seed={s}"] if s is not None else []), row=row, seed=s))
+    if len(set(rows)) != len(rows):
+        raise ConfigError(f"{path}: trial names are not unique: {rows}")
+    if UNTRAINED in rows:
+        raise ConfigError(f"{path}: {UNTRAINED!r} is the untrained network's row; rename that trial")
+    untrained = _untrained_row(spec.get("untrained", trials_spec[0]["name"]), rows, [t["name"] for t in trials_spec], path)
+    for tr in out:
+        tr.untrained = tr.row == untrained
+    tables = spec.get("table") or [{"title": spec.get("name", "sweep"), "rows": list(rows), "columns": ALL_METRICS}]
+    if not isinstance(tables, list) or not all(isinstance(tab, dict) for tab in tables):
+        raise ConfigError(f"{path}: 'table' must be a list of {{title, rows, columns}}")
+    claims = _claims(spec.get("claims") or [], [*rows, *([UNTRAINED] if untrained else [])], path)
+    return Sweep(path, out, rows, seeds, untrained, tables, claims)
 
 
-def _results(run_dir: Path) -> dict | None:
-    p = run_dir / "test" / "results.json"
+def _untrained_row(value, rows: list[str], names: list[str], path: Path) -> str | None:
+    if value is False or value is None:
+        return None
+    if value in rows:
+        return value
+    if value in names:  # a trial with grid variants: the first one
+        return next(r for r in rows if r.startswith(f"{value}__"))
+    raise ConfigError(f"{path}: 'untrained: {value}' names no trial (trials: {', '.join(rows)}; or false)")
+
+
+def _claims(claims, rows: list[str], path: Path) -> list[dict]:
+    if not isinstance(claims, list):
+        raise ConfigError(f"{path}: 'claims' must be a list of {{better, worse, metric}}")
+    for i, c in enumerate(claims):
+        if not isinstance(c, dict) or set(c) != {"better", "worse", "metric"}:
+            raise ConfigError(f"{path}: claims[{i}] must be {{better: ROW, worse: ROW, metric: M}}, got {c!r}")
+        for k in ("better", "worse"):
+            if c[k] not in rows:
+                raise ConfigError(f"{path}: claims[{i}].{k}: {c[k]!r} is no row (rows: {', '.join(rows)})")
+        if c["metric"] not in ALL_METRICS:
+            raise ConfigError(f"{path}: claims[{i}].metric: {c['metric']!r} is not one of {', '.join(ALL_METRICS)}")
+    return claims
+
+
+def expand(path: Path, *, demo: bool, extra: list[str], work: Path, seeds: list[int] | None = None) -> list[Trial]:
+    return load_sweep(path, demo=demo, extra=extra, work=work, seeds=seeds).trials
+
+
+def _results(run_dir: Path, sub: str = "test") -> dict | None:
+    p = run_dir / sub / "results.json"
     if not p.is_file():
         return None
     try:
@@ -130,12 +245,21 @@ def _results(run_dir: Path) -> dict | None:
 
 
 def _trial_cmds(trial: Trial, run_dir: Path) -> list[list[str]]:
+    """What is left to do for one run (nothing: it is finished)."""
     tho = [sys.executable, "-m", "tho.cli"]
-    if (run_dir / "checkpoints" / "last.ckpt").is_file() and (run_dir / "config.yaml").is_file():
-        fit = [*tho, "fit", str(run_dir), "--ckpt", "last"]  # killed mid-training: continue
-    else:
-        fit = [*tho, "fit", str(trial.recipe), f"run.dir={run_dir}", *trial.overrides]
-    return [fit, [*tho, "test", str(run_dir), "--ckpt", BEST_OR_LAST]]
+    cmds = []
+    tested = _results(run_dir) is not None
+    if not tested:
+        if (run_dir / "checkpoints" / "last.ckpt").is_file() and (run_dir / "config.yaml").is_file():
+            cmds.append([*tho, "fit", str(run_dir), "--ckpt", "last"])  # killed mid-training: continue
+        else:
+            cmds.append([*tho, "fit", str(trial.recipe), f"run.dir={run_dir}", *trial.overrides])
+    # before the trained test, so a run with test/results.json has its baseline too
+    if trial.untrained and _results(run_dir, UNTRAINED_DIR) is None:
+        cmds.append([*tho, "test", str(run_dir), "--ckpt", "untrained", "--out", str(run_dir / UNTRAINED_DIR)])
+    if not tested:
+        cmds.append([*tho, "test", str(run_dir), "--ckpt", BEST_OR_LAST])
+    return cmds
 
 
 BEST_OR_LAST = "@best-or-last@"  # resolved when the test starts: best.ckpt, or last.ckpt without validation
@@ -147,17 +271,27 @@ def _resolve(cmd: list[str], run_dir: Path) -> list[str]:
 
 
 def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = False, extra: list[str] = (),
-              dry_run: bool = False) -> Path:
+              dry_run: bool = False, seeds: list[int] | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
-    trials = expand(path, demo=demo, extra=list(extra), work=out / "_recipes")
-    todo = [t for t in trials if _results(out / t.name) is None]
+    sweep = load_sweep(path, demo=demo, extra=list(extra), work=out / "_recipes", seeds=seeds)
+    _warn_empty_rows(sweep)
+    trials = sweep.trials
+    plans = {t.name: _trial_cmds(t, out / t.name) for t in trials}
+    todo = [t for t in trials if plans[t.name]]
     for t in trials:
         state = "done, skipped" if t not in todo else "to run"
+        if t in todo and len(plans[t.name]) == 1 and t.untrained:
+            state = "to run (untrained evaluation only)"
         print(f"[sweep] {t.name}: {state}")
+        old = out / f"{t.row}__seed={t.seed}"
+        if t.seed is not None and old.is_dir() and t in todo:
+            print(f"[sweep] WARNING: {old} is from the older layout (grid seed = trial name suffix); "
+                  f"runs now live in {out / t.name}: move it there to reuse it", file=sys.stderr)
     if dry_run:
         return out
     running: dict[str, tuple[subprocess.Popen, list[list[str]], object]] = {}
-    queue = list(todo)
+    # seed-major: every row has a first seed's result before any row gets its second
+    queue = sorted(todo, key=lambda t: (sweep.seeds or [None]).index(t.seed))
     failed: list[str] = []
     start = time.time()
     env = dict(os.environ, THO_NO_PROGRESS="1")
@@ -169,9 +303,10 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
         run_dir = out / t.name
         run_dir.mkdir(parents=True, exist_ok=True)
         log = open(run_dir / "sweep.log", "a")
-        log.write(f"$ {' '.join(cmds[0])}\n")
+        cmd = _resolve(cmds[0], run_dir)
+        log.write(f"$ {' '.join(cmd)}\n")
         log.flush()
-        running[t.name] = (subprocess.Popen(cmds[0], stdout=log, stderr=subprocess.STDOUT, env=env), cmds[1:], log)
+        running[t.name] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env), cmds[1:], log)
 
     while queue or running:
         while queue and len(running) < max_parallel:
@@ -198,45 +333,145 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
                 log.close()
                 del running[name]
                 print(f"[sweep] {name} done ({time.time() - start:.0f} s since sweep start)")
-    collect(path, out, trials)
+    collect(path, out, sweep=sweep)
     if failed:
         raise SystemExit(f"[sweep] {len(failed)} trial(s) failed: {', '.join(failed)} (rerun to retry them)")
     return out
 
 
-def collect(path: Path, out: Path, trials: list[Trial] | None = None) -> str:
-    """Write ablation_table.md / .csv / .png from the trials' test results."""
-    spec = _read(path)
-    names = [t.name for t in trials] if trials else [str(t["name"]) for t in spec.get("trials", [])]
-    results = {n: r["summary"] for n in names if (r := _results(out / n))}
-    tables = spec.get("table") or [{"title": spec.get("name", "sweep"), "rows": names, "columns": ALL_METRICS}]
+# --------------------------------------------------------------------------- collecting
+def stat(values: list[float]) -> Stat:
+    return Stat(statistics.fmean(values), statistics.stdev(values) if len(values) > 1 else None, len(values))
+
+
+def separated(a: Stat, b: Stat) -> bool:
+    """|mean_a - mean_b| > 2 * sqrt(std_a^2 + std_b^2): the means differ by more than two
+    standard deviations of their difference. False when either side has no std (n < 2)."""
+    if a.std is None or b.std is None:
+        return False
+    return abs(a.mean - b.mean) > 2 * math.hypot(a.std, b.std)
+
+
+def check_claim(better: dict[str, Stat] | None, worse: dict[str, Stat] | None, metric: str,
+                names: tuple[str, str] = ("A", "B")) -> tuple[bool, str]:
+    """Whether row ``better`` beats row ``worse`` on ``metric`` (lower is better) by more than two
+    standard deviations (see `separated`); and the line saying so, with the numbers."""
+    a_name, b_name = names
+    head = f"{a_name} better than {b_name} on {METRIC_LABELS.get(metric, metric)}"
+    missing = [n for n, r in ((a_name, better), (b_name, worse)) if not r or metric not in r]
+    if missing:
+        return False, f"{head}: **does not hold** — no results for {', '.join(missing)}"
+    a, b = better[metric], worse[metric]
+    nums = f"{_fmt(a)} (n={a.n}) vs {_fmt(b)} (n={b.n})"
+    if a.std is None or b.std is None:
+        return False, f"{head}: **does not hold** — {nums}: needs ≥ 2 seeds per row for a std"
+    two_sigma = 2 * math.hypot(a.std, b.std)
+    diff = b.mean - a.mean
+    ok = a.mean < b.mean and separated(a, b)
+    if a.mean >= b.mean:
+        why = f"{a_name} is not lower (Δ = {diff:.3f})"
+    else:
+        why = f"Δ = {diff:.3f} {'>' if ok else '≤'} 2σ = {two_sigma:.3f}"
+    return ok, f"{head}: **{'holds' if ok else 'does not hold'}** — {nums}: {why}"
+
+
+def _fmt(s: Stat) -> str:
+    return f"{s.mean:.2f}" if s.std is None else f"{s.mean:.2f} ± {s.std:.2f}"
+
+
+def _warn_empty_rows(sweep: Sweep) -> None:
+    known = set(sweep.rows) | ({UNTRAINED} if sweep.untrained else set())
+    for tab in sweep.tables:
+        for row in tab.get("rows") or []:
+            if row not in known:
+                print(f"[sweep] WARNING: {sweep.path}: table {tab.get('title', '')!r}: row {row!r} matches no "
+                      f"trial (trials: {', '.join(sweep.rows)}); it stays empty", file=sys.stderr)
+
+
+def collect(path: Path, out: Path, *, seeds: list[int] | None = None, sweep: Sweep | None = None) -> str:
+    """Write ablation_table.md / .csv / .png, ablation_trials.csv and (with claims)
+    ablation_claims.md from the runs' test results."""
+    if sweep is None:
+        sweep = load_sweep(path, seeds=seeds)
+        _warn_empty_rows(sweep)
+    # every run's own values; a row's runs are its seeds
+    runs: list[tuple[str, Trial, dict]] = []
+    for t in sweep.trials:
+        if r := _results(out / t.name):
+            runs.append((t.row, t, r["summary"]))
+        if t.untrained and (r := _results(out / t.name, UNTRAINED_DIR)):
+            runs.append((UNTRAINED, t, r["summary"]))
+    order = [*sweep.rows, *([UNTRAINED] if sweep.untrained else [])]
+    expected = {row: len(sweep.seeds or [None]) for row in order}
+    agg: dict[str, dict[str, Stat]] = {}
+    for row in order:
+        vals = [s for r, _, s in runs if r == row]
+        metrics = list(dict.fromkeys(m for s in vals for m in s))
+        agg[row] = {m: stat([float(s[m]) for s in vals if m in s]) for m in metrics}
+    have = {row: sum(r == row for r, _, _ in runs) for row in order}
+
     md = io.StringIO()
     rows_csv = []
-    for tab in tables:
+    for tab in sweep.tables:
         cols = tab.get("columns", ALL_METRICS)
-        md.write(f"### {tab.get('title', '')}\n\n| | " + " | ".join(f"{METRIC_LABELS.get(c, c)} ↓" for c in cols) + " |\n")
-        md.write("|---" * (len(cols) + 1) + "|\n")
-        for row in tab.get("rows", names):
-            vals = results.get(row)
-            cells = [f"{vals[c]:.2f}" if vals and c in vals else "–" for c in cols]
-            md.write(f"| {row} | " + " | ".join(cells) + " |\n")
-            rows_csv.append({"table": tab.get("title", ""), "trial": row, **{c: (vals or {}).get(c, "") for c in cols}})
+        rows = list(tab.get("rows") or sweep.rows)
+        if sweep.untrained and UNTRAINED not in rows:
+            rows.append(UNTRAINED)
+        md.write(f"### {tab.get('title', '')}\n\n| | " + " | ".join(f"{METRIC_LABELS.get(c, c)} ↓" for c in cols)
+                 + " | n |\n")
+        md.write("|---" * (len(cols) + 2) + "|\n")
+        for row in rows:
+            vals = agg.get(row, {})
+            n = have.get(row, 0)
+            # a metric some runs lack says its own n
+            cells = [(_fmt(vals[c]) + (f" (n={vals[c].n})" if vals[c].n != n else "")) if c in vals else "–" for c in cols]
+            n_cell = f"{n}" if n == expected.get(row, n) else f"{n}/{expected[row]}"
+            md.write(f"| {row} | " + " | ".join(cells) + f" | {n_cell} |\n")
+            rec = {"table": tab.get("title", ""), "row": row, "n": n}
+            for c in cols:
+                s = vals.get(c)
+                rec.update({f"{c}_mean": s.mean if s else "", f"{c}_std": s.std if s and s.std is not None else "",
+                            f"{c}_n": s.n if s else 0})
+            rows_csv.append(rec)
         md.write("\n")
+    md.write("Mean ± sample std (ddof=1) over the seeds; n = runs with results (of those planned); a single "
+             "run (n=1) shows its value without std.")
+    if sweep.untrained:
+        md.write(f" `{UNTRAINED}`: the network `{sweep.untrained}` starts from (`tho test --ckpt untrained`), "
+                 "per seed.")
+    md.write("\n")
     text = md.getvalue()
     atomic_write_text(out / "ablation_table.md", text)
-    buf = io.StringIO()
-    fields = ["table", "trial", *ALL_METRICS]
-    w = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
-    w.writeheader()
-    for r in rows_csv:
-        w.writerow(r)
-    atomic_write_text(out / "ablation_table.csv", buf.getvalue())
-    _bar_chart(results, out / "ablation_table.png")
+    metrics = list(dict.fromkeys([*ALL_METRICS, *(c for tab in sweep.tables for c in tab.get("columns", []))]))
+    fields = ["table", "row", "n", *(f"{m}_{k}" for m in metrics for k in ("mean", "std", "n"))]
+    atomic_write_text(out / "ablation_table.csv", _csv(fields, rows_csv))
+    per_run = [{"row": row, "seed": "" if t.seed is None else t.seed, "dir": t.name, **s} for row, t, s in runs]
+    atomic_write_text(out / "ablation_trials.csv", _csv(["row", "seed", "dir", *metrics], per_run))
+    _bar_chart({row: agg[row] for row in order if have[row]}, out / "ablation_table.png")
+    if sweep.claims:
+        verdicts = [check_claim(agg.get(c["better"]), agg.get(c["worse"]), c["metric"], (c["better"], c["worse"]))
+                    for c in sweep.claims]
+        claims = (f"### Claims ({sum(ok for ok, _ in verdicts)} of {len(verdicts)} hold)\n\n"
+                  "A claim \"A better than B on m\" holds when mean_A < mean_B (lower is better for every metric) "
+                  "and |mean_A − mean_B| > 2·sqrt(std_A² + std_B²), std = sample std (ddof=1) over the seeds; "
+                  "it cannot hold with fewer than 2 seeds per row.\n\n"
+                  + "".join(f"- {line}\n" for _, line in verdicts))
+        atomic_write_text(out / "ablation_claims.md", claims)
+        text += "\n" + claims
     print(text)
     return text
 
 
-def _bar_chart(results: dict[str, dict], path: Path) -> None:
+def _csv(fields: list[str], rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow(r)
+    return buf.getvalue()
+
+
+def _bar_chart(results: dict[str, dict[str, Stat]], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -246,10 +481,12 @@ def _bar_chart(results: dict[str, dict], path: Path) -> None:
     if not results:
         return
     names = list(results)
+    colors = [(0.6, 0.6, 0.6, 1.0) if n == UNTRAINED else plt.cm.tab10(i % 10) for i, n in enumerate(names)]
     fig, axes = plt.subplots(1, len(ALL_METRICS), figsize=(3 * len(ALL_METRICS), 3.2))
     for ax, m in zip(axes, ALL_METRICS):
-        vals = [results[n].get(m, np.nan) for n in names]
-        ax.bar(range(len(names)), vals, color=plt.cm.tab10(np.arange(len(names)) % 10))
+        vals = [results[n][m].mean if m in results[n] else np.nan for n in names]
+        errs = [(results[n][m].std or 0.0) if m in results[n] else 0.0 for n in names]  # n=1: no error bar
+        ax.bar(range(len(names)), vals, yerr=errs, capsize=3, color=colors)
         ax.set_title(METRIC_LABELS[m] + (" (cm/frame²)" if m.startswith("acc") else " (cm)"), fontsize=9)
         ax.set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=7)
     fig.tight_layout()
