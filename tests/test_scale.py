@@ -113,6 +113,8 @@ def test_sweep_resumes_after_kill_and_writes_tables(tiny_world, tmp_path):
     assert first.stat().st_mtime_ns == stamp
     table = (out / "ablation_table.md").read_text()
     assert "| b_wo_tiat |" in table and "| a_full |" in table and "–" not in table
+    # the first trial's untrained network (evaluated before its trained test) is the `untrained` row
+    assert "| untrained |" in table and _summary(out / "a_full", "test_untrained")["meta"]["ckpt"] == "untrained"
     assert (out / "ablation_table.csv").is_file() and (out / "ablation_table.png").stat().st_size > 1000
     # the demo variant really used the ablation: no temporal block in trial b
     cfg = (out / "b_wo_tiat" / "config.yaml").read_text()
@@ -146,9 +148,11 @@ def test_the_ablation_sweep_at_demo_scale_is_the_demo_plus_each_ablation(tmp_pat
     from tho.sweep import expand
 
     trials = expand(REPO / "recipes/sweeps/ablations.yaml", demo=True, extra=[], work=tmp_path)
-    cfgs = {t.name: load_recipe(t.recipe, t.overrides) for t in trials}
+    assert sorted({t.seed for t in trials}) == [1, 2, 3]
+    assert [t.name for t in trials if t.untrained] == ["full/seed=1", "full/seed=2", "full/seed=3"]
+    cfgs = {t.row: load_recipe(t.recipe, t.overrides) for t in trials if t.seed == 1}
     assert sorted(cfgs) == sorted(["full", "wo_scat", "w_or", "wo_tiat", "wo_rope", "wo_glmd", "wo_fg"])
-    demo = load_recipe(DEMO)
+    demo = load_recipe(DEMO, ["seed=1"])
     # the full model at demo scale is the demo recipe itself (full.yaml is demo.yaml's base)
     assert cfgs["full"] == demo
     for name, cfg in cfgs.items():
