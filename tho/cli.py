@@ -104,6 +104,16 @@ def build_parser() -> argparse.ArgumentParser:
     pb.add_argument("--device", default=None, help="cpu, cuda, cuda:1 ... (default: cuda when available)")
     pb.add_argument("--chunk", type=int, default=64, help="frames per backbone pass")
 
+    p = sub.add_parser("pretrain", help="pretrain the recipe's stand-in backbone on the synthetic world",
+                       description="Pretrain model.backbone with a dense correspondence objective on the training "
+                       "split (tho.pretrain) and write model.backbone.checkpoint, which the recipe then loads "
+                       "frozen. Skips an existing file unless --force.")
+    p.add_argument("target", metavar="RECIPE")
+    p.add_argument("overrides", nargs="*", metavar="k=v")
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps (default: pretrain.steps)")
+    p.add_argument("--out", default=None, help="weights file (default: model.backbone.checkpoint)")
+    p.add_argument("--force", action="store_true", help="rebuild an existing weights file")
+
     p = sub.add_parser("bench", help="speed / memory benchmark (and the streaming-lookahead study)",
                        description="Per-module time, FPS, peak memory, head FLOPs and achieved FLOP/s against "
                        "the measured matmul rate, fp32 and bf16, on a 1430-frame sequence by default; prints a "
@@ -152,7 +162,10 @@ def _fresh(cfg):
     _seed(cfg)  # before anything is built
     dm = build_datamodule(cfg)
     dm.prepare_data()  # e.g. generates the synthetic world, whose body-model files THOSystem reads
-    return dm, THOSystem(cfg)
+    system = THOSystem(cfg)
+    if system.net.cfg.object_mean_init:  # the starting point is part of the untrained network
+        system.net.start_object_at_mean(dm.dataset("train").records)
+    return dm, system
 
 
 def cmd_fit(args) -> int:
@@ -293,6 +306,12 @@ def cmd_cache(args) -> int:
     return 0
 
 
+def cmd_pretrain(args) -> int:
+    from .pretrain.train import main_pretrain
+
+    return main_pretrain(args.target, args.overrides, steps=args.steps, force=args.force, out=args.out)
+
+
 def cmd_bench(args) -> int:
     from .bench import run_bench
 
@@ -333,7 +352,8 @@ def cmd_sweep(args) -> int:
 VERBS = {"fit": cmd_fit, "validate": cmd_eval, "test": cmd_eval, "config": cmd_config,
          "plugins": cmd_plugins, "data": cmd_data,
          "sweep": cmd_sweep, "params": cmd_params,
-         "predict": cmd_predict, "cache": cmd_cache, "bench": cmd_bench}
+         "predict": cmd_predict, "cache": cmd_cache, "bench": cmd_bench,
+         "pretrain": cmd_pretrain}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -119,6 +119,7 @@ TOP_LEVEL = {
     "eval": "eval",
     "logging": LoggingConfig,
     "predict": dict,
+    "pretrain": "pretrain",  # tho.pretrain.PretrainConfig (`tho pretrain`)
     "notes": str,
 }
 
@@ -295,6 +296,10 @@ def validate_recipe(cfg: DictConfig, base_dir: str | None = None) -> None:
         from .losses import LossConfig
 
         make_config(LossConfig, plain["loss"] or {}, "loss")
+    if "pretrain" in plain:
+        from .pretrain.train import PretrainConfig
+
+        make_config(PretrainConfig, plain["pretrain"] or {}, "pretrain")
     if "eval" in plain:
         from .metrics import MetricsConfig
 

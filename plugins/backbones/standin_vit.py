@@ -5,7 +5,10 @@ available or too slow (laptop CPU, tests, ``recipes/demo.yaml``). Patch embeddin
 sine-cosine positions computed for the input's own grid (so any side that is a multiple of the
 patch works, as with DINOv3's RoPE), pre-LN transformer layers, a final LayerNorm, ImageNet
 mean/std input normalisation. Own initialisation (truncated normal 0.02); trainable by default,
-or frozen like DINOv3 (then its random features are fixed and saved with the model).
+or frozen like DINOv3. ``checkpoint`` loads weights written by ``tho pretrain`` (pretrained on the
+synthetic world with a dense correspondence objective, :mod:`tho.pretrain`), the stand-in's
+counterpart of DINOv3's pretrained weights; without one a frozen stand-in keeps its random
+initialisation (fixed and saved with the model).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ class StandinViTConfig:
     heads: int = 4
     ffn_ratio: float = 4.0
     frozen: bool = False
+    checkpoint: str = ""  # a `tho pretrain` weights file; "" = own initialisation
 
 
 def sincos_2d(h: int, w: int, dim: int, device: torch.device) -> torch.Tensor:
@@ -67,6 +71,12 @@ class StandinViT(nn.Module):
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         self.apply(self._init)
+        if cfg.checkpoint:
+            from tho.pretrain import load_pretrained
+
+            arch = {"name": "standin_vit", **{k: getattr(cfg, k) for k in ("patch_size", "width", "depth", "heads",
+                                                                         "ffn_ratio")}}
+            load_pretrained(cfg.checkpoint, arch, self, what="model.backbone.checkpoint")
         if cfg.frozen:
             self.requires_grad_(False)
             self.eval()

@@ -1,0 +1,56 @@
+# The synthetic benchmark: the paper's setting scaled to one CPU core (docs/results/benchmark.md).
+# As in the paper, THO trains on a frozen, pretrained backbone whose features are computed once
+# (the feature cache), so a step costs only the THO head. The backbone is the stand-in ViT,
+# pretrained once on this world's training split with a dense correspondence objective
+# (`tho pretrain recipes/synth.yaml`, tho/pretrain/), then frozen. Training clips are longer
+# than TIAT's local window, so the band mask acts during training as the supplementary says.
+#
+#   tho pretrain recipes/synth.yaml      # once: writes model.backbone.checkpoint
+#   tho cache build recipes/synth.yaml   # once: the frozen features of every crop
+#   tho fit recipes/synth.yaml
+#   tho test runs/synth/<stamp> --ckpt best
+base: demo.yaml
+
+run:
+  name: synth
+
+data:
+  root: ${paths.data}/synthetic-bench
+  sequences: 64
+  frames: 90
+  batch_size: 8
+  clip_len: 48                 # > model.temporal.window: the local mask acts in training
+  train_clips_per_epoch: 256
+  val_sequences: 4
+  val_max_frames: 90
+  feature_cache:
+    enabled: true
+
+model:
+  dim: 128
+  backbone:
+    name: standin_vit
+    patch_size: 8
+    width: 128
+    depth: 4
+    heads: 4
+    frozen: true
+    checkpoint: ${paths.data}/checkpoints/standin_synth.pt
+  temporal:
+    layers: 4
+    window: 16
+
+pretrain:
+  steps: 600
+  frames_per_clip: 4
+
+optim:
+  lr: 1.0e-3
+  lr_min: 1.0e-5
+  warmup_steps: 50
+
+trainer:
+  max_epochs: 40
+  check_val_every_n_epoch: 5
+  log_every_n_steps: 10
+  ckpt_every_n_steps: 200

@@ -1,0 +1,279 @@
+"""`tho pretrain`: pretrain a recipe's backbone on the synthetic world, once, then freeze it.
+
+The paper trains THO on a frozen, pretrained DINOv3 (Sec. 4.2). On a CPU, or without the DINOv3
+weights, a stand-in ViT takes its place; trained from scratch together with THO it learns too
+little in a CPU budget (docs/results/diagnosis.md), and frozen at random it sees little. This
+module gives it what DINOv3 brings: it is pretrained on the world's training split with a dense
+correspondence objective (:mod:`tho.pretrain.targets`: visible human / object coverage, rest-pose
+body coordinates, canonical object coordinates and the surface's position relative to the pelvis,
+per feature cell) through a linear read-out, and written to a weights file that the recipe's backbone node
+loads (``model.backbone.checkpoint``) and freezes (``frozen: true``). THO then trains its head
+on the fixed features, from the feature cache, as the paper trains on DINOv3's.
+
+The file (``torch.save``, written atomically) holds the backbone's ``state_dict``, its recipe
+node and the pretraining settings and final loss. Same recipe, same seed, same machine: the
+same file contents (single-threaded, deterministic data order).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torch import nn
+
+from tho import registry
+from tho.config import ConfigError
+
+from .targets import NUM_CHANNELS, dense_targets
+
+FORMAT = "tho-backbone-pretrain"
+VERSION = 1
+
+
+@dataclasses.dataclass
+class PretrainConfig:
+    """``pretrain:`` section of a recipe (all optional)."""
+
+    out: str = ""  # weights file; "" = the backbone node's ``checkpoint``
+    steps: int = 600
+    lr: float = 2.0e-3
+    lr_min: float = 1.0e-5
+    weight_decay: float = 0.05
+    warmup_steps: int = 30
+    batch_size: int = 8  # clips per step (replaces data.batch_size while pretraining)
+    clip_len: int = 8  # frames read per clip (replaces data.clip_len: short clips, many scenes)
+    frames_per_clip: int = 4  # of which rendered and trained on (rendering is the CPU cost)
+    log_every: int = 50
+
+
+def pretrain_config(cfg: DictConfig) -> PretrainConfig:
+    from tho.registry import make_config
+
+    node = cfg.get("pretrain") or {}
+    if isinstance(node, DictConfig):
+        node = OmegaConf.to_container(node, resolve=True)
+    pc = make_config(PretrainConfig, node, "pretrain")
+    for key in ("steps", "batch_size", "clip_len", "frames_per_clip", "log_every"):
+        if getattr(pc, key) < 1:
+            raise ConfigError(f"pretrain.{key} must be >= 1, got {getattr(pc, key)}")
+    if pc.lr <= 0 or pc.lr_min < 0:
+        raise ConfigError(f"pretrain.lr must be > 0 and pretrain.lr_min >= 0, got {pc.lr}, {pc.lr_min}")
+    return pc
+
+
+def output_path(cfg: DictConfig, pc: PretrainConfig) -> Path:
+    out = pc.out or (cfg.model.backbone.get("checkpoint") or "")
+    if not out:
+        raise ConfigError("tho pretrain: set model.backbone.checkpoint (or pretrain.out) to the weights file to write")
+    return Path(str(out))
+
+
+class DenseReadout(nn.Module):
+    """Linear per-cell read-out ``[N, C, h, w] -> [N, 11, h, w]`` (coverage through a sigmoid)."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.proj = nn.Conv2d(channels, NUM_CHANNELS, kernel_size=1)
+
+    def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        out = self.proj(feats.float())
+        return torch.cat([out[:, :2].sigmoid(), out[:, 2:]], dim=1)
+
+
+def dense_loss(pred: torch.Tensor, values: torch.Tensor, weights: torch.Tensor) -> tuple[torch.Tensor, dict]:
+    """Coverage-weighted L1 of :class:`DenseReadout` outputs against :func:`dense_targets`."""
+
+    def wl1(p: torch.Tensor, t: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        return ((p - t).abs() * w).sum() / (w.sum() * p.shape[1]).clamp(min=1e-6)
+
+    ones = torch.ones_like(weights[:, :1])
+    terms = {
+        "coverage": wl1(pred[:, 0:2], values[:, 0:2], ones),
+        "body_xyz": wl1(pred[:, 2:5], values[:, 2:5], weights[:, 0:1]),
+        "obj_xyz": wl1(pred[:, 5:8], values[:, 5:8], weights[:, 1:2]),
+        "offset": wl1(pred[:, 8:11], values[:, 8:11], weights[:, 2:3]),
+    }
+    return sum(terms.values()), terms
+
+
+def _frames(batch: dict, per_clip: int) -> list[tuple[int, int]]:
+    """(clip, frame) pairs: ``per_clip`` real frames spread evenly over each clip."""
+    out = []
+    for b, m in enumerate(batch["mask"]):
+        real = m.nonzero().squeeze(1).tolist()
+        if not real:
+            continue
+        pick = np.linspace(0, len(real) - 1, min(per_clip, len(real))).round().astype(int)
+        out.extend((b, real[i]) for i in sorted(set(pick.tolist())))
+    return out
+
+
+def render_batch(batch: dict, body_model: nn.Module, stride: int, per_clip: int) -> dict[str, torch.Tensor]:
+    """RGB ``[N, 3, S, S]`` in [0, 1] and the dense targets of ``per_clip`` frames of each clip."""
+    from tho.geometry import apply_rigid
+
+    with torch.no_grad():
+        body = body_model(batch["gt_global_orient"], batch["gt_body_pose"], batch["gt_betas"], batch["gt_transl"],
+                          batch["gender"], hand_pose=batch.get("gt_hand_pose"))
+        obj = apply_rigid(batch["obj_verts"][:, None], batch["gt_obj_R"], batch["gt_obj_T"])
+    faces_h = body_model.faces.cpu().numpy()
+    size = batch["crops"].shape[-1]
+    rgb, values, weights = [], [], []
+    for b, t in _frames(batch, per_clip):
+        vo = batch["obj_verts_mask"][b]
+        template = batch["obj_verts"][b][vo]
+        radius = float(template.norm(dim=-1).max().clamp(min=1e-6))
+        faces_o = batch["obj_faces"][b][batch["obj_faces_mask"][b]].numpy()
+        tg = dense_targets(
+            body.vertices[b, t].numpy(), faces_h, body_model.v_template(int(batch["gender"][b])).cpu().numpy(),
+            obj[b, t][vo].numpy(), faces_o, (template / radius).numpy(),
+            body.joints[b, t, 0].numpy(), batch["K_crop"][b, t].numpy(), size, stride,
+        )
+        rgb.append(batch["crops"][b, t, :3])
+        values.append(torch.from_numpy(tg.values))
+        weights.append(torch.from_numpy(tg.weights))
+    return {"rgb": torch.stack(rgb).float() / 255.0, "values": torch.stack(values), "weights": torch.stack(weights)}
+
+
+def _schedule(pc: PretrainConfig):
+    floor = pc.lr_min / pc.lr
+
+    def f(step: int) -> float:
+        if step < pc.warmup_steps:
+            return (step + 1) / pc.warmup_steps
+        t = min((step - pc.warmup_steps) / max(pc.steps - pc.warmup_steps, 1), 1.0)
+        return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * t))
+
+    return f
+
+
+def _log(msg: str) -> None:
+    print(f"[tho pretrain] {msg}", flush=True)
+
+
+def pretrain_backbone(cfg: DictConfig, *, out: Optional[Path] = None, steps: Optional[int] = None,
+                      force: bool = False) -> Path:
+    """Pretrain ``cfg.model.backbone`` (see the module docstring) -> the weights file written."""
+    import lightning as L
+
+    from tho.trainer import build_datamodule
+
+    pc = pretrain_config(cfg)
+    if steps is not None:
+        pc = dataclasses.replace(pc, steps=steps)
+        if steps < 1:
+            raise ConfigError(f"--steps must be >= 1, got {steps}")
+    out = Path(out) if out is not None else output_path(cfg, pc)
+    if out.exists() and not force:
+        _log(f"{out} exists; nothing to do (--force rebuilds it)")
+        return out
+    node = OmegaConf.to_container(cfg.model.backbone, resolve=True)
+    node = {**node, "frozen": False, "checkpoint": ""}  # trained here, from its initialisation
+    data = OmegaConf.to_container(cfg.data, resolve=True)
+    data.update(feature_cache={"enabled": False}, batch_size=pc.batch_size, clip_len=pc.clip_len,
+                train_clips_per_epoch=0)
+    seed = int(cfg.get("seed", 0))
+    L.seed_everything(seed, workers=True, verbose=False)
+    recipe = OmegaConf.create({**OmegaConf.to_container(cfg, resolve=True), "data": data})
+    dm = build_datamodule(recipe)
+    dm.prepare_data()
+    dm.setup("fit")
+    body_model = registry.build("body_model", cfg.body_model, path="body_model")
+    torch.manual_seed(seed)
+    backbone = registry.build("backbone", node, path="model.backbone")
+    readout = DenseReadout(backbone.out_channels)
+    params = list(backbone.parameters()) + list(readout.parameters())
+    opt = torch.optim.AdamW(params, lr=pc.lr, weight_decay=pc.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, _schedule(pc))
+    loader = dm.train_dataloader()
+    backbone.train()
+    step, epoch, t0, last = 0, 0, time.monotonic(), {}
+    while step < pc.steps:
+        if hasattr(loader.sampler, "set_epoch"):
+            loader.sampler.set_epoch(epoch)
+        for batch in loader:
+            if step >= pc.steps:
+                break
+            rendered = render_batch(batch, body_model, backbone.stride, pc.frames_per_clip)
+            pred = readout(backbone(rendered["rgb"]))
+            loss, terms = dense_loss(pred, rendered["values"], rendered["weights"])
+            if not torch.isfinite(loss):
+                raise RuntimeError(f"tho pretrain: the loss became {float(loss)} at step {step}; lower pretrain.lr")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(params, 1.0)
+            opt.step()
+            sched.step()
+            step += 1
+            last = {"loss": float(loss.detach()), **{k: float(v.detach()) for k, v in terms.items()}}
+            if step % pc.log_every == 0 or step == pc.steps:
+                rate = step / (time.monotonic() - t0)
+                eta = (pc.steps - step) / max(rate, 1e-9)
+                _log(f"step {step}/{pc.steps} " + " ".join(f"{k} {v:.4f}" for k, v in last.items())
+                     + f" | {rate:.2f} it/s, ETA {eta:.0f} s")
+        epoch += 1
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "backbone": {k: v for k, v in node.items() if k not in ("frozen", "checkpoint")},
+        "state_dict": backbone.state_dict(),
+        "pretrain": dataclasses.asdict(pc),
+        "seed": seed,
+        "final": last,
+        "data": {k: data.get(k) for k in ("name", "sequences", "frames", "world_seed", "width", "height")},
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + f".tmp{os.getpid()}")
+    torch.save(payload, tmp)
+    os.replace(tmp, out)  # never a half-written weights file at ``out``
+    _log(f"wrote {out} ({step} steps, {time.monotonic() - t0:.0f} s, final loss {last.get('loss', float('nan')):.4f})")
+    return out
+
+
+def load_pretrained(path: str | os.PathLike, arch: dict[str, Any], module: nn.Module, *, what: str) -> None:
+    """Load a :func:`pretrain_backbone` file into ``module``, checking its architecture ``arch``
+    (the backbone's recipe values) against the file's."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(
+            f"{what}: weights file {p} not found; build it with `tho pretrain RECIPE` (it writes "
+            "model.backbone.checkpoint), or set model.backbone.checkpoint='' for a randomly initialised backbone"
+        )
+    try:
+        payload = torch.load(p, map_location="cpu", weights_only=False)
+    except Exception as e:  # truncated or foreign file
+        raise ValueError(f"{what}: {p} is not a readable weights file ({type(e).__name__}: {e}); rebuild it "
+                         "with `tho pretrain RECIPE --force`") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"{what}: {p} was not written by `tho pretrain` (no {FORMAT!r} header)")
+    if payload.get("version") != VERSION:
+        raise ValueError(f"{what}: {p} has format version {payload.get('version')}, this THO reads {VERSION}; "
+                         "rebuild it with `tho pretrain RECIPE --force`")
+    stored = payload["backbone"]
+    diff = {k: (stored.get(k), v) for k, v in arch.items() if k in stored and stored.get(k) != v}
+    if stored.get("name") != arch.get("name", stored.get("name")) or diff:
+        detail = ", ".join(f"{k}: file {a!r} vs recipe {b!r}" for k, (a, b) in diff.items())
+        raise ValueError(f"{what}: {p} holds another architecture ({detail}); rebuild it with "
+                         "`tho pretrain RECIPE --force`")
+    try:
+        module.load_state_dict(payload["state_dict"], strict=True)  # missing / unexpected keys raise
+    except RuntimeError as e:
+        raise ValueError(f"{what}: {p} does not fit the backbone: {e}") from None
+
+
+def main_pretrain(target: str, overrides: list[str], *, steps: Optional[int], force: bool, out: Optional[str]) -> int:
+    from tho import run as runmod
+
+    ctx = runmod.prepare(target, overrides, "pretrain", write=False)
+    path = pretrain_backbone(ctx.cfg, out=Path(out) if out else None, steps=steps, force=force)
+    print(f"[tho] pretrained backbone: {path}", file=sys.stdout)
+    return 0
