@@ -15,6 +15,16 @@ the cell coordinate ``(u + 0.5) / s - 0.5`` (``grid_sample``'s ``align_corners=F
 sampling itself is :func:`tho.nn.bilinear_sample`, a channels-last gather). Points projecting
 outside the crop sample zeros (their coordinates still say where they are).
 
+Initialisation: a default ``Linear(C + 3, D)`` draws every weight from ``+-1/sqrt(C + 3)``, which
+makes the three coordinate columns 3 of 1027 inputs: their contribution to a token is ~20x below
+the feature channels', which barely change between frames at a given body point (semantic
+features). The tokens then hardly vary over time at the start of training (std over a clip
+~0.02 against O(1) values), and the heads sit on a plateau until the network has learned to
+amplify the coordinates (docs/results/diagnosis.md: 60 steps on one fixed batch, many hundreds on
+the demo's data). ``balanced_xyz_init`` draws those columns as a layer of 3 inputs of its own
+(``+-1/sqrt(3)``), so position and appearance enter the first layer at comparable scales. The
+function class is the paper's (one MLP on the concatenation); only its starting point changes.
+
 Precision: the feature map is used in the compute dtype (autocast's, else the MLPs'), cast once
 and shared by the object pooling and the three samplings; projections and poses stay fp32
 (:func:`tho.geometry.full_precision`). Each point MLP takes the sampled features and the
@@ -46,6 +56,9 @@ class VertexEncoderConfig:
     feature_stride: Optional[int] = None  # crop pixels per feature cell; None = the backbone's stride
     # let gradients flow through the object points' sampling locations (see the module docstring)
     sampling_gradient: bool = False
+    # initialise the first-layer columns of (x, y, z) as a 3-input layer of their own (uniform
+    # +-1/sqrt(3)) instead of as 3 of C + 3 inputs (+-1/sqrt(C + 3)); see the module docstring
+    balanced_xyz_init: bool = True
 
 
 class EncodedFrame(NamedTuple):
@@ -96,6 +109,10 @@ class VertexEncoder(nn.Module):
         self.human_mlp = MLP(feat_dim + 3, dim, dim, layers=cfg.mlp_layers) if encode_human else None
         self.joint_mlp = MLP(feat_dim + 3, dim, dim, layers=cfg.mlp_layers)
         self.object_mlp = MLP(feat_dim + 3, dim, dim, layers=cfg.mlp_layers)
+        if cfg.balanced_xyz_init:
+            for mlp in (self.human_mlp, self.joint_mlp, self.object_mlp):
+                if mlp is not None:
+                    nn.init.uniform_(mlp.net[0].weight[:, feat_dim:], -(3**-0.5), 3**-0.5)
 
     def forward(
         self,

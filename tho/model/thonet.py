@@ -44,6 +44,9 @@ class THONetConfig:
     n_human_tokens: int = 431  # N_h prior vertices, FPS on the neutral template (token_sampling)
     n_joint_tokens: int = 22  # V^J: the body joints (pelvis + the 21 of body_pose)
     use_global_token: bool = True  # f^g in the tokenizer; False = the "w/o f^g" ablation
+    # start the object initialiser (and the pelvis-frame object head) at the training set's mean
+    # object pose relative to the pelvis instead of at the pelvis (:mod:`.mean_init`)
+    object_mean_init: bool = True
     backbone_chunk: int = 64  # frames per pass of the per-frame stage (backbone .. tokenizer)
     encoder: VertexEncoderConfig = field(default_factory=VertexEncoderConfig)
     tokenizer: TokenizerConfig = field(default_factory=TokenizerConfig)
@@ -314,6 +317,18 @@ class THONet(nn.Module):
         att = scatter(attention, zero) if attention else None
         eye = torch.eye(3, device=crops.device)
         return scatter(tokens, zero), scatter(init_R, eye), scatter(init_T, zero), att
+
+    def start_object_at_mean(self, records) -> tuple[torch.Tensor, torch.Tensor]:
+        """Set the object regressors' biases so that, untrained, they output the mean object pose
+        of ``records`` in the prior pelvis frame (:mod:`.mean_init`) -> that pose ``(R, t)``."""
+        from .mean_init import mean_relative_object_pose, start_at_pose
+
+        R, t = mean_relative_object_pose(records, self.body_model)
+        init = self.encoder.object_init
+        start_at_pose(init.mlp.last, init.identity_6d, R, t)
+        if self.object_head.reference == "pelvis":
+            start_at_pose(self.object_head.mlp.last, self.object_head.identity_6d, R, t)
+        return R, t
 
     # ------------------------------------------------------------------ introspection
     def parameter_count(self) -> dict[str, int]:
