@@ -129,3 +129,17 @@ class LocalIdentity(nn.Module):
     r = _w(tmp_path / "r.yaml", f"base: {demo}\nimports: [myblock.py]\nmodel: {{temporal: {{name: local_test_identity, gain: 2.0}}}}\n")
     cfg = load_recipe(r)
     assert cfg.model.temporal.name == "local_test_identity"
+
+
+def test_run_name_is_a_label_not_a_plugin(tmp_path):
+    """``run.name`` does not trigger the plugin replacement rule: an ablation keeps the base's
+    ``run.root``, and ``run.dir=... run.name=...`` keeps the directory (it used to drop it)."""
+    _w(tmp_path / "a.yaml", "run: {root: /scratch/runs, name: full}\nmodel: {temporal: {name: rope_local, window: 64}}\n")
+    r = _w(tmp_path / "b.yaml", "base: a.yaml\nrun: {name: ablation}\n")
+    cfg = load_recipe(r, validate=False)
+    assert dict(cfg.run) == {"root": "/scratch/runs", "name": "ablation"}
+    cfg = load_recipe(tmp_path / "a.yaml", ["run.dir=/x/y", "run.name=other"], validate=False)
+    assert dict(cfg.run) == {"root": "/scratch/runs", "name": "other", "dir": "/x/y"}
+    # plugin nodes keep the replacement rule
+    cfg = load_recipe(tmp_path / "a.yaml", ["model.temporal.name=none"], validate=False)
+    assert dict(cfg.model.temporal) == {"name": "none"}

@@ -4,7 +4,9 @@ A recipe is a YAML mapping. ``base:`` names one file or a list of files (relativ
 whose content it extends; later bases override earlier ones and the recipe overrides them all.
 Mappings deep-merge, except a node whose plugin ``name`` changes: it *replaces* the inherited node
 (``model.temporal: {name: none}`` must not inherit ``window: 64`` from ``rope_local``). The same
-rule holds for ``k=v`` overrides (``model.temporal.name=none``).
+rule holds for ``k=v`` overrides (``model.temporal.name=none``). ``run.name`` is a label, not a
+plugin: the ``run`` section always deep-merges (an ablation keeps the base's ``run.root``, and
+``run.dir=... run.name=...`` keeps the directory).
 
 Values may use OmegaConf interpolation, including environment variables for licensed asset paths
 (``${oc.env:THO_BODY_MODELS,data/synthetic/body_models}``). ``imports:`` lists local modules or
@@ -154,14 +156,22 @@ def _read_yaml(path: Path) -> dict:
     return data
 
 
-def merge(base: Any, child: Any) -> Any:
+# top-level sections whose ``name`` key is not a plugin name (no replacement rule there)
+NOT_PLUGIN_NAMES = ("run",)
+
+
+def _is_plugin_node(path: tuple[str, ...]) -> bool:
+    return not (path and path[0] in NOT_PLUGIN_NAMES)
+
+
+def merge(base: Any, child: Any, _path: tuple[str, ...] = ()) -> Any:
     """Deep-merge ``child`` onto ``base`` with the plugin replacement rule (plain containers)."""
     if isinstance(base, dict) and isinstance(child, dict):
-        if "name" in child and "name" in base and child["name"] != base["name"]:
+        if "name" in child and "name" in base and child["name"] != base["name"] and _is_plugin_node(_path):
             return copy.deepcopy(child)
         out = copy.deepcopy(base)
         for k, v in child.items():
-            out[k] = merge(out[k], v) if k in out else copy.deepcopy(v)
+            out[k] = merge(out[k], v, (*_path, str(k))) if k in out else copy.deepcopy(v)
         return out
     return copy.deepcopy(child)
 
@@ -225,10 +235,10 @@ def apply_overrides(tree: dict, overrides: list[str] | tuple[str, ...]) -> dict:
                 node[p] = {}
             node = node[p]
         last = parts[-1]
-        if last == "name" and node.get("name") not in (None, value):
+        if last == "name" and node.get("name") not in (None, value) and _is_plugin_node(tuple(parts[:-1])):
             node.clear()  # a new plugin: do not inherit the old plugin's options
         if isinstance(value, dict) and isinstance(node.get(last), dict):
-            node[last] = merge(node[last], value)
+            node[last] = merge(node[last], value, tuple(parts))
         else:
             node[last] = value
     return tree
