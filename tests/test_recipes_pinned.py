@@ -110,8 +110,13 @@ def test_loss_weights(full):
         "verts_h": 1.0, "verts_o": 1.0, "joints": 1.0, "edge": 1.0, "rel_dist": 1.0,
         "vel_h": 0.5, "acc_h": 0.1, "reg_h": 1.0, "vel_o": 0.5, "acc_o": 0.1, "reg_o": 0.5,
     }
-    assert full["loss"] == paper, f"loss weights ({SUPP_LOSS})"
-    assert LossConfig().__dict__ == paper, f"LossConfig defaults, used when a recipe has no loss: section ({SUPP_LOSS})"
+    # init_o is the project's (the paper gives the object initialiser's regression no loss): named
+    # here so that any other key that is not the paper's fails
+    project = {"init_o": 1.0}
+    assert full["loss"] == {**paper, **project}, f"loss weights ({SUPP_LOSS}; init_o: tho/losses.py)"
+    assert LossConfig().__dict__ == {**paper, **project}, (
+        f"LossConfig defaults, used when a recipe has no loss: section ({SUPP_LOSS})"
+    )
 
 
 def test_optimiser_schedule_epochs_and_batch(full):
