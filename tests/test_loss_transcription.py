@@ -230,3 +230,22 @@ def test_system_edge_list_is_every_mesh_edge_once():
     faces = _faces(torch.Generator().manual_seed(4))
     got = mesh_edges(faces)
     assert sorted(got.tolist()) == _own_edges(faces).tolist()
+
+
+# --------------------------------------------------------------------------- the project's term
+def test_init_o_is_the_l1_of_the_initialisers_object_vertices(case):
+    """``init_o`` (not in the supplementary; tho/losses.py) is there only when the prediction has
+    the initialiser's vertices, equals their masked L1 against the ground truth, enters the total
+    with ``loss.init_o`` and leaves every paper term as it was."""
+    pred, gt, faces = case
+    g = torch.Generator().manual_seed(7)
+    init = gt["verts_o"] + torch.randn(gt["verts_o"].shape, generator=g, dtype=gt["verts_o"].dtype)
+    total, terms = _loss(pred, gt, faces)
+    total2, terms2 = _loss({**pred, "init_verts_o": init}, gt, faces)
+    want = _mean_abs([init[b, t][OBJ_MASK[b]] - gt["verts_o"][b, t][OBJ_MASK[b]] for b, t in _frames(1)])
+    torch.testing.assert_close(terms2["init_o"], want, rtol=0, atol=1e-6)
+    assert _recipe_weights().init_o == 1.0
+    torch.testing.assert_close(total2 - total, _recipe_weights().init_o * want, rtol=0, atol=1e-6)
+    assert {k: v for k, v in terms2.items() if k != "init_o"} == terms
+    garbage = _with_garbage({"init_verts_o": init}, 1e6)["init_verts_o"]
+    torch.testing.assert_close(_loss({**pred, "init_verts_o": garbage}, gt, faces)[1]["init_o"], want, rtol=0, atol=1e-6)

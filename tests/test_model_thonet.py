@@ -264,3 +264,64 @@ def test_human_tokens_come_from_the_first_gender_without_a_neutral_model():
     torch.testing.assert_close(net.human_token_indices, expected)
     with pytest.raises(ConfigError, match="exceeds the body model's 40 vertices"):
         build_thonet(tiny_node(n_human_tokens=41), body_model=GenderedBody())
+
+
+# --------------------------------------------------------------------------- starting point
+def _records(R0: torch.Tensor, t0: torch.Tensor, n: int = 40, seed: int = 0):
+    """Fake records whose object sits at ``(R0, t0 + zero-mean noise)`` in the pelvis frame."""
+    g = torch.Generator().manual_seed(seed)
+    recs, pelvises = [], []
+    for _ in range(2):
+        Rp = roma.random_rotmat(n).double()
+        p = torch.randn(n, 3, generator=g, dtype=torch.float64)
+        noise = torch.randn(n, 3, generator=g, dtype=torch.float64) * 0.1
+        noise -= noise.mean(0)
+        T = p + (Rp @ (t0.double() + noise)[..., None])[..., 0]
+        gt = SimpleNamespace(global_orient=Rp.numpy(), obj_R=(Rp @ R0.double()).numpy(), obj_T=T.numpy())
+        recs.append(SimpleNamespace(gt=gt))
+        pelvises.append(p.numpy())
+    recs.append(SimpleNamespace(gt=None))  # a sequence without annotations is skipped
+    return recs, pelvises
+
+
+def test_mean_object_pose_is_taken_in_the_pelvis_frame(monkeypatch):
+    from tho.model import mean_init
+
+    R0, t0 = roma.random_rotmat().float(), torch.tensor([0.3, -0.2, 0.5])
+    recs, pelvises = _records(R0, t0)
+    lookup = {id(r): p for r, p in zip(recs, pelvises)}
+    monkeypatch.setattr(mean_init, "record_gt_pelvis", lambda bm, rec: lookup[id(rec)])
+    R, t = mean_init.mean_relative_object_pose(recs, body_model=None)
+    torch.testing.assert_close(R, R0, atol=1e-5, rtol=0)
+    torch.testing.assert_close(t, t0, atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match="no training sequence"):
+        mean_init.mean_relative_object_pose([SimpleNamespace(gt=None)], body_model=None)
+
+
+@pytest.mark.parametrize("reference", ["pelvis", "init"])
+def test_untrained_network_starts_at_the_mean_object_pose(monkeypatch, reference):
+    from tho.model import mean_init
+
+    R0, t0 = roma.random_rotmat().float(), torch.tensor([0.3, -0.2, 0.5])
+    monkeypatch.setattr(mean_init, "mean_relative_object_pose", lambda recs, bm: (R0, t0))
+    net = make_net(heads={"object_reference": reference})
+    net.start_object_at_mean([])
+    batch = make_batch()
+    out = net(batch)
+    Rp, p = batch["prior_global_orient"], net.prior_geometry(batch)["joints"][:, :, 0]
+    want_R, want_T = Rp @ R0, p + (Rp @ t0[:, None])[..., 0]
+    for k in ("init_obj", "pred_obj"):  # the init-relative head adds nothing: no double offset
+        torch.testing.assert_close(out[f"{k}_R"], want_R, atol=1e-5, rtol=0)
+        torch.testing.assert_close(out[f"{k}_T"], want_T, atol=1e-5, rtol=0)
+
+
+def test_xyz_columns_start_as_a_layer_of_their_own():
+    for balanced in (True, False):
+        net = make_net(encoder={"balanced_xyz_init": balanced})
+        C = net.backbone.out_channels
+        for mlp in (net.encoder.human_mlp, net.encoder.joint_mlp, net.encoder.object_mlp):
+            W = mlp.net[0].weight.detach()
+            bound = 3**-0.5 if balanced else (C + 3) ** -0.5
+            assert float(W[:, C:].abs().max()) <= bound
+            assert float(W[:, C:].abs().max()) > 0.8 * bound
+            assert float(W[:, :C].abs().max()) <= (C + 3) ** -0.5  # the feature columns keep the default
