@@ -167,7 +167,7 @@ def test_thonet_feeds_the_encoder_k_crop_and_the_prior_and_the_tokenizer_f_g():
 def test_motion_token_with_a_trained_mlp_g():
     """f_token = MLP_O(AvgPool(f^O)) + MLP_J(AvgPool(Linear(F^J))) + MLP_G(f^g) with every MLP non-zero."""
     torch.manual_seed(0)
-    tok = GlobalMotionTokenizer(D, TokenizerConfig()).double()
+    tok = GlobalMotionTokenizer(D, TokenizerConfig(init_pose_token=False)).double()  # the paper's formula
     torch.nn.init.normal_(tok.mlp_g.last.weight, std=0.3)
     torch.nn.init.normal_(tok.mlp_g.last.bias, std=0.3)
     g = torch.Generator().manual_seed(1)

@@ -151,13 +151,15 @@ def test_object_initialisation_is_relative_to_the_prior_pelvis():
     init = ObjectInitializer(C, 16)
     feats, mask = torch.randn(3, C, 4, 4), torch.ones(3, 1, 32, 32)
     R_pelvis, p_pelvis = roma.random_rotmat(3), torch.randn(3, 3)
-    R, T = init(feats, mask, R_pelvis, p_pelvis)
+    R, T, rel = init(feats, mask, R_pelvis, p_pelvis)
     torch.testing.assert_close(R, R_pelvis)  # untrained: at the pelvis, pelvis-oriented
     torch.testing.assert_close(T, p_pelvis)
+    torch.testing.assert_close(rel, torch.cat([init.identity_6d, torch.zeros(3)]).expand(3, 9))
     torch.nn.init.normal_(init.mlp.last.weight, std=0.1)
-    R, T = init(feats, mask, R_pelvis, p_pelvis)
+    R, T, rel = init(feats, mask, R_pelvis, p_pelvis)
     raw = init.mlp(masked_average_pool(feats, mask))
     R0, T0 = rot6d_to_matrix(init.identity_6d + raw[:, :6]), raw[:, 6:]
+    torch.testing.assert_close(rel, torch.cat([init.identity_6d + raw[:, :6], T0], dim=1))  # the pose in the human frame
     V = torch.randn(3, 10, 3)
     local = apply_rigid(V, R0, T0)  # R0 V + T0, the human frame
     torch.testing.assert_close(apply_rigid(V, R, T), apply_rigid(local, R_pelvis, p_pelvis))
@@ -241,7 +243,8 @@ def test_object_token_pooling_is_invariant_to_object_point_order():
 
     def token(points):
         e = enc(**{**inputs, "obj_points": points})
-        return tok(scat(e.object, e.human), e.joints, torch.randn(2, 6, generator=torch.Generator().manual_seed(0)))
+        return tok(scat(e.object, e.human), e.joints, torch.randn(2, 6, generator=torch.Generator().manual_seed(0)),
+                   e.init_rel)
 
     perm = torch.randperm(inputs["obj_points"].shape[1])
     torch.testing.assert_close(token(inputs["obj_points"][:, perm]), token(inputs["obj_points"]), atol=1e-5, rtol=1e-5)
@@ -257,8 +260,22 @@ def test_mlp_g_is_zero_at_initialisation():
     assert torch.equal(tok.mlp_g.last.weight, torch.zeros(D, D)) and torch.equal(tok.mlp_g.last.bias, torch.zeros(D))
     obj, joints = torch.randn(5, 4, D), torch.randn(5, 3, D)
     expected = tok.mlp_o(obj.mean(1)) + tok.mlp_j(tok.joint_linear(joints).mean(1))
-    torch.testing.assert_close(tok(obj, joints, ctx), expected)
+    paper = GlobalMotionTokenizer(D, TokenizerConfig(init_pose_token=False))
+    paper.load_state_dict(tok.state_dict(), strict=False)
+    torch.testing.assert_close(paper(obj, joints, ctx), expected)
     assert GlobalMotionTokenizer(D, TokenizerConfig(), use_global_token=False).mlp_g is None
+
+
+def test_the_initial_object_pose_enters_the_token_linearly():
+    """init_pose_token (tho/model/tokenizer.py): + Linear(pose_init), on by default; off = the paper's formula."""
+    torch.manual_seed(0)
+    tok = GlobalMotionTokenizer(D, TokenizerConfig())
+    obj, joints, ctx, pose = torch.randn(5, 4, D), torch.randn(5, 3, D), torch.randn(5, 6), torch.randn(5, 9)
+    base = tok.mlp_o(obj.mean(1)) + tok.mlp_j(tok.joint_linear(joints).mean(1)) + tok.mlp_g(ctx)
+    torch.testing.assert_close(tok(obj, joints, ctx, pose), base + pose @ tok.init_linear.weight.T + tok.init_linear.bias)
+    with pytest.raises(ValueError, match="initial object pose"):
+        tok(obj, joints, ctx)
+    assert GlobalMotionTokenizer(D, TokenizerConfig(init_pose_token=False)).init_linear is None
 
 
 def test_global_context_is_resolution_independent():

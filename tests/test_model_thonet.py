@@ -299,16 +299,22 @@ def test_mean_object_pose_is_taken_in_the_pelvis_frame(monkeypatch):
 
 
 @pytest.mark.parametrize("reference", ["pelvis", "init"])
-def test_untrained_network_starts_at_the_mean_object_pose(monkeypatch, reference):
+@pytest.mark.parametrize("frame", ["pelvis", "pelvis_position"])
+def test_untrained_network_starts_at_the_mean_object_pose(monkeypatch, reference, frame):
     from tho.model import mean_init
 
     R0, t0 = roma.random_rotmat().float(), torch.tensor([0.3, -0.2, 0.5])
-    monkeypatch.setattr(mean_init, "mean_relative_object_pose", lambda recs, bm: (R0, t0))
-    net = make_net(heads={"object_reference": reference})
+    asked = {}
+    monkeypatch.setattr(mean_init, "mean_relative_object_pose",
+                        lambda recs, bm, rotate: asked.setdefault("rotate", rotate) and (R0, t0) or (R0, t0))
+    net = make_net(heads={"object_reference": reference}, object_frame=frame)
     net.start_object_at_mean([])
+    assert asked["rotate"] == (frame == "pelvis")  # the mean is taken in the frame regressed in
     batch = make_batch()
     out = net(batch)
     Rp, p = batch["prior_global_orient"], net.prior_geometry(batch)["joints"][:, :, 0]
+    if frame == "pelvis_position":
+        Rp = torch.eye(3).expand_as(Rp)
     want_R, want_T = Rp @ R0, p + (Rp @ t0[:, None])[..., 0]
     for k in ("init_obj", "pred_obj"):  # the init-relative head adds nothing: no double offset
         torch.testing.assert_close(out[f"{k}_R"], want_R, atol=1e-5, rtol=0)

@@ -67,6 +67,7 @@ class EncodedFrame(NamedTuple):
     object: torch.Tensor  # F^O [N, N_o, D]
     init_R: torch.Tensor  # [N, 3, 3] object initialisation, world frame
     init_T: torch.Tensor  # [N, 3]
+    init_rel: torch.Tensor  # [N, 9] the initialisation relative to the human: 6-D R0, T0
 
 
 def _cells(K_crop: torch.Tensor, points: torch.Tensor, stride: int) -> torch.Tensor:
@@ -138,7 +139,7 @@ class VertexEncoder(nn.Module):
         p_pelvis = joints[:, 0]
         dtype = compute_dtype(feats.device, self.joint_mlp.last.weight.dtype)
         feats = table_layout(feats, dtype)  # once, for the pooling and all samplings
-        init_R, init_T = self.object_init(feats, obj_mask, R_pelvis, p_pelvis)
+        init_R, init_T, init_rel = self.object_init(feats, obj_mask, R_pelvis, p_pelvis)
         obj_verts = apply_rigid(obj_points, init_R, init_T)  # V^O [N, N_o, 3], world
         groups = [(joints, self.joint_mlp), (obj_verts, self.object_mlp)]
         if self.human_mlp is not None:
@@ -150,4 +151,5 @@ class VertexEncoder(nn.Module):
             xyz = points - p_pelvis[:, None] if self.cfg.xyz_frame == "pelvis" else points
             tokens.append(mlp.forward_concat(f, xyz))
         human = tokens.pop(0) if self.human_mlp is not None else None
-        return EncodedFrame(human=human, joints=tokens[0], object=tokens[1], init_R=init_R, init_T=init_T)
+        return EncodedFrame(human=human, joints=tokens[0], object=tokens[1], init_R=init_R, init_T=init_T,
+                            init_rel=init_rel)

@@ -27,9 +27,12 @@ from tho.data.body import record_gt_pelvis
 from tho.geometry import matrix_to_rot6d
 
 
-def mean_relative_object_pose(records: Iterable, body_model: nn.Module) -> tuple[torch.Tensor, torch.Tensor]:
+def mean_relative_object_pose(
+    records: Iterable, body_model: nn.Module, *, rotate: bool = True
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``(R [3, 3], t [3])``: the object's mean pose in the pelvis frame over ``records``
-    (:class:`tho.data.record.SequenceRecord` with ground truth; those without are skipped)."""
+    (:class:`tho.data.record.SequenceRecord` with ground truth; those without are skipped);
+    ``rotate=False``: in the frame at the pelvis with the camera's axes."""
     rot_sum, t_sum, n = np.zeros((3, 3)), np.zeros(3), 0
     for rec in records:
         gt = rec.gt
@@ -37,6 +40,8 @@ def mean_relative_object_pose(records: Iterable, body_model: nn.Module) -> tuple
             continue
         pelvis = record_gt_pelvis(body_model, rec)  # [T, 3]
         Rp = np.asarray(gt.global_orient, np.float64)  # [T, 3, 3]
+        if not rotate:
+            Rp = np.broadcast_to(np.eye(3), Rp.shape)
         rel_T = np.einsum("tji,tj->ti", Rp, np.asarray(gt.obj_T, np.float64) - pelvis)
         rel_R = np.einsum("tji,tjk->tik", Rp, np.asarray(gt.obj_R, np.float64))
         rot_sum += rel_R.sum(0)

@@ -85,11 +85,13 @@ class ObjectInitializer(nn.Module):
 
     def forward(
         self, feats: torch.Tensor, obj_mask: torch.Tensor, R_pelvis: torch.Tensor, p_pelvis: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``feats [N, C, h, w]``, ``obj_mask [N, 1, S, S]`` (see :func:`masked_average_pool`),
-        ``R_pelvis [N, 3, 3]``, ``p_pelvis [N, 3]``."""
+        ``R_pelvis [N, 3, 3]``, ``p_pelvis [N, 3]`` -> ``R_init``, ``T_init`` (world) and the
+        pose relative to the human, ``(6-D R0, T0) [N, 9]``."""
         out = self.mlp(masked_average_pool(feats, obj_mask))  # [N, 9]
-        return _to_world(self.identity_6d + out[:, :6], out[:, 6:], R_pelvis, p_pelvis)
+        rel = torch.cat([self.identity_6d + out[:, :6], out[:, 6:]], dim=1)
+        return (*_to_world(rel[:, :6], rel[:, 6:], R_pelvis, p_pelvis), rel)
 
 
 @full_precision  # fp32 under autocast: these poses place the points the encoder samples at

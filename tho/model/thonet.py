@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Optional
+from typing import Any, Literal, Mapping, Optional
 
 import torch
 from omegaconf import DictConfig, OmegaConf
@@ -47,6 +47,10 @@ class THONetConfig:
     # start the object initialiser (and the pelvis-frame object head) at the training set's mean
     # object pose relative to the pelvis instead of at the pelvis (:mod:`.mean_init`)
     object_mean_init: bool = True
+    # the human frame the object is regressed in (initialiser and pelvis-frame head): "pelvis" =
+    # the prior pelvis' position and orientation; "pelvis_position" = its position with the
+    # camera's axes (what the crop shows directly; no product with the noisy root rotation)
+    object_frame: Literal["pelvis", "pelvis_position"] = "pelvis"
     backbone_chunk: int = 64  # frames per pass of the per-frame stage (backbone .. tokenizer)
     encoder: VertexEncoderConfig = field(default_factory=VertexEncoderConfig)
     tokenizer: TokenizerConfig = field(default_factory=TokenizerConfig)
@@ -231,7 +235,8 @@ class THONet(nn.Module):
             per_frame["prior_transl"],
         )
         if self.object_head.reference == "pelvis":
-            obj = self.object_head(f_hat, per_frame["prior_global_orient"], per_frame["prior_pelvis"])
+            R_frame = self._frame_rotation(per_frame["prior_global_orient"])
+            obj = self.object_head(f_hat, R_frame, per_frame["prior_pelvis"])
         else:
             obj = self.object_head(f_hat, per_frame["init_obj_R"], per_frame["init_obj_T"])
         out = {f"pred_{k}": v for k, v in {**human, **obj}.items()}
@@ -269,7 +274,7 @@ class THONet(nn.Module):
         K_f = flat(_get(batch, "K_crop", "[B, T, 3, 3] crop intrinsics"))
         verts_f = flat(vertices[:, :, idx])
         joints_f = flat(joints[:, :, :n_j])
-        R_pelvis_f = flat(params["global_orient"])
+        R_pelvis_f = flat(self._frame_rotation(params["global_orient"]))
         obj_points = _get(batch, "obj_points", "[B, N_o, 3] object token points on the centred template")
         ctx_f = None
         if self.cfg.use_global_token:
@@ -298,7 +303,7 @@ class THONet(nn.Module):
                     R_pelvis_f[frames],
                 )
                 f_obj = self.spatial(enc.object, enc.human)
-                tokens.append(self.tokenizer(f_obj, enc.joints, None if ctx_f is None else ctx_f[frames]))
+                tokens.append(self.tokenizer(f_obj, enc.joints, None if ctx_f is None else ctx_f[frames], enc.init_rel))
                 init_R.append(enc.init_R)
                 init_T.append(enc.init_T)
                 if record and self.spatial.last_attention is not None:
@@ -318,12 +323,18 @@ class THONet(nn.Module):
         eye = torch.eye(3, device=crops.device)
         return scatter(tokens, zero), scatter(init_R, eye), scatter(init_T, zero), att
 
+    def _frame_rotation(self, global_orient: torch.Tensor) -> torch.Tensor:
+        """Rotation ``[..., 3, 3]`` of the human frame the object is regressed in (``object_frame``)."""
+        if self.cfg.object_frame == "pelvis":
+            return global_orient
+        return torch.eye(3, dtype=global_orient.dtype, device=global_orient.device).expand_as(global_orient)
+
     def start_object_at_mean(self, records) -> tuple[torch.Tensor, torch.Tensor]:
         """Set the object regressors' biases so that, untrained, they output the mean object pose
         of ``records`` in the prior pelvis frame (:mod:`.mean_init`) -> that pose ``(R, t)``."""
         from .mean_init import mean_relative_object_pose, start_at_pose
 
-        R, t = mean_relative_object_pose(records, self.body_model)
+        R, t = mean_relative_object_pose(records, self.body_model, rotate=self.cfg.object_frame == "pelvis")
         init = self.encoder.object_init
         start_at_pose(init.mlp.last, init.identity_6d, R, t)
         if self.object_head.reference == "pelvis":
