@@ -1,8 +1,9 @@
 # The demo: THO on the synthetic world, small enough for two CPU cores in minutes.
 # Same network and losses as full.yaml, scaled down: a stand-in ViT instead of DINOv3, the
 # oracle prior (ground truth + temporally correlated noise) instead of GVHMR, 96-pixel crops,
-# width 128, 2 TIAT layers with window 16, 16 epochs of 16 steps (batch 4, lr 3e-4: 1e-3 plateaus;
-# measured in the README). The world is generated on first use (and cached).
+# width 128, 2 TIAT layers with window 16, 20 epochs of 16 steps (batch 4, lr 1e-3; with the
+# pelvis-frame object head and the mean-pose start 1e-3 beats 3e-4: docs/results/diagnosis.md).
+# The world is generated on first use (and cached).
 base: full.yaml
 
 paths:
@@ -65,14 +66,14 @@ model:
     window: 16
 
 optim:
-  lr: 3.0e-4
+  lr: 1.0e-3
   lr_min: 1.0e-5
   weight_decay: 1.0e-2
   warmup_steps: 20
 
 trainer:
-  max_epochs: 16
-  check_val_every_n_epoch: 8
+  max_epochs: 20
+  check_val_every_n_epoch: 10
   accelerator: cpu
   devices: 1
   strategy: auto

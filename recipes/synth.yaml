@@ -18,10 +18,11 @@ data:
   root: ${paths.data}/synthetic-bench
   sequences: 64
   frames: 90
-  batch_size: 8
-  clip_len: 48                 # > model.temporal.window: the local mask acts in training
-  train_clips_per_epoch: 256
-  val_sequences: 4
+  batch_size: 2
+  num_workers: 0               # one core: loading runs in the training process
+  clip_len: 32                 # > model.temporal.window: the local mask acts in training
+  train_clips_per_epoch: 64
+  val_sequences: 3
   val_max_frames: 90
   feature_cache:
     enabled: true
@@ -42,7 +43,6 @@ model:
 
 pretrain:
   steps: 600
-  frames_per_clip: 4
 
 optim:
   lr: 1.0e-3
@@ -50,7 +50,7 @@ optim:
   warmup_steps: 50
 
 trainer:
-  max_epochs: 40
-  check_val_every_n_epoch: 5
+  max_epochs: 18               # 576 steps: 20 minutes on one core of the 2-core CPU machine
+  check_val_every_n_epoch: 9
   log_every_n_steps: 10
   ckpt_every_n_steps: 200
