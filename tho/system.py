@@ -71,8 +71,6 @@ class THOSystem(L.LightningModule):
             "joints": ph.joints,
             "verts_o": apply_rigid(obj_v, out["pred_obj_R"], out["pred_obj_T"]),
         }
-        if "init_obj_R" in out:
-            pred["init_verts_o"] = apply_rigid(obj_v, out["init_obj_R"], out["init_obj_T"])
         if "gt_transl" not in batch:
             return pred, None
         with torch.no_grad():
@@ -101,6 +99,8 @@ class THOSystem(L.LightningModule):
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         out = self(batch)
         pred, gt = self.meshes(batch, out)
+        if self.loss_cfg.init_o:  # the initialiser's own term (tho.losses); training only
+            pred["init_verts_o"] = apply_rigid(batch["obj_verts"][:, None], out["init_obj_R"], out["init_obj_T"])
         total, terms = tho_loss(pred, gt, batch["mask"], batch["obj_verts_mask"], self.human_edges, self.loss_cfg)
         bs = batch["mask"].shape[0]
         self.log("train/loss", total, prog_bar=True, batch_size=bs, sync_dist=False)

@@ -42,7 +42,7 @@ from torch import nn
 from tho.geometry import full_precision, matrix_to_rot6d, rot6d_to_matrix
 from tho.nn import MLP
 
-from .object_init import IDENTITY_6D
+from .object_init import IDENTITY_6D, human_to_world
 
 NUM_BODY_JOINTS = 21  # SMPL / SMPL-H / SMPL-X body_pose, without the root
 
@@ -98,12 +98,6 @@ class HumanHead(nn.Module):
         }
 
 
-@full_precision
-def _in_frame(R_ref: torch.Tensor, p_ref: torch.Tensor, d_transl: torch.Tensor) -> torch.Tensor:
-    """``R_ref d + p_ref``: a translation given in the reference frame, in the world."""
-    return (R_ref @ d_transl[..., None].to(R_ref.dtype))[..., 0] + p_ref
-
-
 class ObjectHead(nn.Module):
     """Token -> object rotation and translation in the world, as a correction of a reference
     pose (``cfg.object_reference``; see the module docstring)."""
@@ -120,6 +114,8 @@ class ObjectHead(nn.Module):
         """``x [B, T, D]``; the reference ``ref_R [B, T, 3, 3]``, ``ref_T [B, T, 3]`` (world): the
         prior pelvis rotation and position (``"pelvis"``) or the initialisation (``"init"``)."""
         d_rot, d_transl = self.mlp(x).split([6, 3], dim=-1)
-        R = _compose(ref_R, d_rot, self.identity_6d)
-        T = _in_frame(ref_R, ref_T, d_transl) if self.reference == "pelvis" else ref_T + d_transl
+        if self.reference == "pelvis":  # the initialiser's parametrisation: the pose in the human frame
+            R, T = human_to_world(self.identity_6d + d_rot, d_transl, ref_R, ref_T)
+        else:
+            R, T = _compose(ref_R, d_rot, self.identity_6d), ref_T + d_transl
         return {"obj_R": R, "obj_T": T, "obj_R_6d": matrix_to_rot6d(R)}

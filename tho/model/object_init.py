@@ -91,13 +91,14 @@ class ObjectInitializer(nn.Module):
         pose relative to the human, ``(6-D R0, T0) [N, 9]``."""
         out = self.mlp(masked_average_pool(feats, obj_mask))  # [N, 9]
         rel = torch.cat([self.identity_6d + out[:, :6], out[:, 6:]], dim=1)
-        return (*_to_world(rel[:, :6], rel[:, 6:], R_pelvis, p_pelvis), rel)
+        return (*human_to_world(rel[:, :6], rel[:, 6:], R_pelvis, p_pelvis), rel)
 
 
 @full_precision  # fp32 under autocast: these poses place the points the encoder samples at
-def _to_world(
+def human_to_world(
     rot6d: torch.Tensor, T0: torch.Tensor, R_pelvis: torch.Tensor, p_pelvis: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(R0, T0)`` relative to the pelvis -> ``(R_pelvis R0, R_pelvis T0 + p_pelvis)``."""
+    """``(R0, T0)`` relative to the pelvis -> ``(R_pelvis R0, R_pelvis T0 + p_pelvis)``; shared
+    by the initialiser and the pelvis-frame object head (:mod:`.heads`)."""
     R0 = rot6d_to_matrix(rot6d)
     return R_pelvis @ R0, (R_pelvis @ T0[..., None])[..., 0] + p_pelvis
