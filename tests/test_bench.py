@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from tho import bench
+from tho.bench import cli, machine, pipeline, workload
 
 
 pytestmark = pytest.mark.usefixtures("one_thread")  # conftest: tiny CPU workloads on one thread
@@ -17,28 +17,28 @@ pytestmark = pytest.mark.usefixtures("one_thread")  # conftest: tiny CPU workloa
 @pytest.fixture
 def small_matmul(monkeypatch):
     """The machine's matmul rate from small matrices: the benchmark's logic, a test's time."""
-    measure = bench.matmul_rate
-    monkeypatch.setattr(bench, "matmul_rate", lambda device, dtype: measure(device, dtype, n=256, repeats=2))
+    measure = machine.matmul_rate
+    monkeypatch.setattr(pipeline, "matmul_rate", lambda device, dtype: measure(device, dtype, n=256, repeats=2))
 
 
 def test_speed_benchmark_end_to_end(tmp_path, capsys, small_matmul):
     out = tmp_path / "speed.json"
     argv = ["--config", "demo", "--frames", "8", "--precision", "fp32", "bf16", "--chunk", "4", "--threads", "1",
             "--repeats", "2", "--in-process", "--device", "cpu", "--out", str(out)]
-    assert bench.main_bench(argv) == 0
+    assert cli.main_bench(argv) == 0
     report = json.loads(out.read_text())
     assert not list(tmp_path.glob(".*tmp*"))  # written through a temp file + rename
     fp32, bf16 = report["runs"]
     assert (fp32["precision"], bf16["precision"], fp32["frames"], fp32["hop"]) == ("fp32", "bf16", 8, 256)
     for run in (fp32, bf16):
         modules = run["modules"]
-        assert list(modules) == list(bench.MODULE_ROWS)
+        assert list(modules) == list(pipeline.MODULE_ROWS)
         for row in modules.values():
             assert row["seconds"] > 0 and row["fps"] == pytest.approx(8 / row["seconds"])
         assert run["whole"]["seconds"] == pytest.approx(sum(r["seconds"] for r in modules.values()))
         parts = run["head_parts_seconds"]
         assert sum(parts.values()) == pytest.approx(modules["THO head"]["seconds"])
-        assert all(parts[p] > 0 for p in bench.HEAD_PARTS)
+        assert all(parts[p] > 0 for p in pipeline.HEAD_PARTS)
         flops = run["head_flops"]
         assert flops["total"] >= sum(flops["parts"].values()) > 0
         # the demo's TIAT on 8 frames (< its window): 2 layers x (24 n D^2 + 4 n^2 D), D = 128
@@ -59,38 +59,38 @@ def test_skips_and_bad_options(tmp_path, capsys, small_matmul):
     out = tmp_path / "skip.json"
     argv = ["--frames", "4", "--precision", "fp32", "--chunk", "4", "--in-process", "--device", "cpu",
             "--skip", "backbone,flops,prior", "--out", str(out)]
-    assert bench.main_bench(argv) == 0
+    assert cli.main_bench(argv) == 0
     run = json.loads(out.read_text())["runs"][0]
     assert run["modules"]["backbone"]["seconds"] is None and run["modules"]["prior loading"]["fps"] is None
     assert run["whole"]["excludes"] == ["prior loading", "backbone"] and "head_flops" not in run
     assert "(skipped)" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="--repeats must be >= 1"):
-        bench.main_bench(["--repeats", "0", "--in-process"])
+        cli.main_bench(["--repeats", "0", "--in-process"])
     with pytest.raises(SystemExit, match="not a stage"):
-        bench.main_bench(["--skip", "head", "--in-process"])
+        cli.main_bench(["--skip", "head", "--in-process"])
     with pytest.raises(SystemExit, match="checkpoint file"):
-        bench.main_bench(["streaming", "--ckpt", str(tmp_path / "missing.ckpt")])
+        cli.main_bench(["streaming", "--ckpt", str(tmp_path / "missing.ckpt")])
 
 
 def test_length_ratios_and_table():
     def run(frames, seconds, peak):
         return {"config": "demo", "precision": "fp32", "frames": frames, "whole": {"seconds": seconds, "fps": 1.0,
                 "excludes": []}, "peak_memory": {"bytes": peak, "kind": "x"}, "machine": {"device": "cpu", "cpu": "c",
-                "threads": 2}, "modules": {m: {"seconds": 1.0, "fps": frames} for m in bench.MODULE_ROWS},
+                "threads": 2}, "modules": {m: {"seconds": 1.0, "fps": frames} for m in pipeline.MODULE_ROWS},
                 "head_parts_seconds": {"encoder": 1.0}, "matmul_flops_per_s": 1e9}
 
     results = [run(1430, 10.0, 1000), run(14300, 105.0, 1100)]
-    ratios = bench.length_ratios(results)
+    ratios = pipeline.length_ratios(results)
     assert ratios == {"demo/fp32 14300 vs 1430 frames: time ratio": 10.5,
                       "demo/fp32 14300 vs 1430 frames: peak memory ratio": 1.1}
-    table = bench.format_table(results)
+    table = pipeline.format_table(results)
     assert "14300 vs 1430 frames: time ratio: 10.500" in table and "head FLOPs skipped" in table
 
 
 def test_machine_measurements():
-    rate = bench.matmul_rate(torch.device("cpu"), torch.float32, n=256, repeats=2)
+    rate = machine.matmul_rate(torch.device("cpu"), torch.float32, n=256, repeats=2)
     assert 1e8 < rate < 1e14
-    memory = bench.PeakMemory(torch.device("cpu"))
+    memory = machine.PeakMemory(torch.device("cpu"))
     memory.start()
     before = memory.peak()["bytes"]
     block = np.ones(64 * 2**20 // 8)  # 64 MiB, touched
@@ -99,11 +99,11 @@ def test_machine_measurements():
 
 
 def test_gvhmr_result_round_trip(tmp_path):
-    K = bench.camera((640, 480))
+    K = pipeline.camera((640, 480))
     assert K[0, 0] == pytest.approx(800.0) and K[0, 2] == 320.0
-    bench.write_gvhmr_result(tmp_path / "bench" / "hmr4d_results.pt", 5, K)
-    body = bench.synthetic_body_model()
-    prior = bench.load_prior(tmp_path, "bench", 5, K, (640, 480), body)
+    pipeline.write_gvhmr_result(tmp_path / "bench" / "hmr4d_results.pt", 5, K)
+    body = workload.synthetic_body_model()
+    prior = pipeline.load_prior(tmp_path, "bench", 5, K, (640, 480), body)
     assert prior["global_orient"].shape == (5, 3, 3) and prior["body_pose"].shape == (5, 21, 3, 3)
     assert np.all(prior["transl"][:, 2] > 2.5)  # in front of the camera
     assert body.num_vertices == 6890 and body.num_joints == 52
@@ -113,7 +113,7 @@ def test_measurement_subprocess_counts_live_memory(monkeypatch):
     """Peak RSS is set against CUDA's allocated (live) memory: the subprocess makes glibc return
     freed blocks to the OS, unless the caller chose a threshold."""
     monkeypatch.delenv("MALLOC_MMAP_THRESHOLD_", raising=False)
-    assert bench._measure_env()["MALLOC_MMAP_THRESHOLD_"] == "65536"
+    assert pipeline._measure_env()["MALLOC_MMAP_THRESHOLD_"] == "65536"
     monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "131072")
-    assert bench._measure_env()["MALLOC_MMAP_THRESHOLD_"] == "131072"
-    assert bench.machine_info(torch.device("cpu"))["malloc_mmap_threshold"] == "131072"
+    assert pipeline._measure_env()["MALLOC_MMAP_THRESHOLD_"] == "131072"
+    assert machine.machine_info(torch.device("cpu"))["malloc_mmap_threshold"] == "131072"

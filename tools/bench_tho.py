@@ -5,7 +5,7 @@
     python tools/bench_tho.py --frames 1430 14300 --skip flops   # time / memory vs length
     python tools/bench_tho.py streaming --ckpt runs/demo/checkpoints/last.ckpt
 
-Options: ``python tools/bench_tho.py --help`` (tho/bench.py documents what is measured).
+Options: ``python tools/bench_tho.py --help`` (tho/bench/ documents what is measured, one module per kind).
 """
 
 from __future__ import annotations

@@ -1,8 +1,7 @@
-"""``tho bench``: THO's speed and memory benchmark, and the streaming-lookahead accuracy study.
+"""``tho bench [speed]``: the inference pipeline's speed and memory, stage by stage.
 
-Speed (``tho bench [speed]``), after the paper's "Inference Speed of Individual Modules" (Sec. 4,
-a 1430-frame sequence): one synthetic sequence runs through the real pipeline and every stage is
-timed on its own:
+After the paper's "Inference Speed of Individual Modules" (Sec. 4, a 1430-frame sequence): one
+synthetic sequence runs through the real pipeline and every stage is timed on its own:
 
 - ``prior loading``: reading a GVHMR-format ``hmr4d_results.pt`` of the sequence's length (written
   to a temporary folder first) with the ``gvhmr`` prior plugin;
@@ -20,214 +19,39 @@ its achieved FLOP/s as a fraction of the machine's matmul rate measured in the s
 best of many large matmuls of the same dtype, right before and after the timed pass: the
 better of the two; with ``--repeats N`` the fastest of N passes is reported), and the peak
 memory of the inference phase: ``torch.cuda.max_memory_allocated`` on CUDA; on CPU the
-process's peak resident set (``VmHWM``,
-reset through ``/proc/self/clear_refs`` when inference starts), each measurement in a fresh
-subprocess so that no run inherits another's allocator state, with glibc returning freed blocks
-to the OS (``MALLOC_MMAP_THRESHOLD_=65536`` unless set) so that RSS counts live memory. fp32 and bf16 (autocast; the
-DINOv3 backbone runs in the same precision) on CPU here and on CUDA when present. A table is
-printed and the figures are written as JSON (atomically).
-
-Streaming (``tho bench streaming --ckpt CKPT``): for several lookaheads, the error of streaming
-results against offline results and the ground truth on the test sequences of the checkpoint's
-recipe (:func:`tho.inference.lookahead_errors`).
+process's peak resident set (``VmHWM``, reset through ``/proc/self/clear_refs`` when inference
+starts), each measurement in a fresh subprocess so that no run inherits another's allocator
+state, with glibc returning freed blocks to the OS (``MALLOC_MMAP_THRESHOLD_=65536`` unless set)
+so that RSS counts live memory. fp32 and bf16 (autocast; the DINOv3 backbone runs in the same
+precision) on CPU here and on CUDA when present. A table is printed and the figures are written
+as JSON (atomically).
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import functools
 import json
 import os
-import platform
-import re
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Iterator, Optional
+from typing import TYPE_CHECKING, Any, Iterator, Optional
 
-# numpy and torch are imported where they are used: `tho --help` builds this parser without them
+from .machine import PeakMemory, autocast, machine_info, matmul_rate, resolve_device, sync, write_json
+from .workload import build_net, load_setup, synthetic_body_model
 
-RECIPES = Path(__file__).resolve().parent.parent / "recipes"
-CONFIGS = {"demo": "demo.yaml", "full": "full.yaml"}
+if TYPE_CHECKING:
+    import numpy as np
+    import torch
+
+# numpy and torch are imported where they are used: `tho --help` builds the bench parser without them
+
 PAPER_FRAMES = 1430  # the paper's timing sequence
 SKIPPABLE = ("prior", "crop", "backbone", "flops")
-BEHAVE_IMAGE = (2048, 1536)  # full-frame size when the recipe does not give one (BEHAVE Kinect colour)
 HEAD_PARTS = ("encoder", "spatial", "tokenizer", "temporal", "human_head", "object_head")
 MODULE_ROWS = ("prior loading", "crop", "backbone", "THO head", "body model")
-
-
-# --------------------------------------------------------------------------- configuration
-def load_setup(config: str, recipe: Optional[str], precision: str) -> dict[str, Any]:
-    """The model node, crop size, full-frame size and object tokens of a recipe, for a benchmark.
-
-    A DINOv3 backbone is switched to random weights (``random_init``) in ``precision``.
-    """
-    from omegaconf import OmegaConf
-
-    from tho.config import load_recipe
-
-    path = Path(recipe) if recipe else RECIPES / CONFIGS[config]
-    if not path.is_file():
-        choices = "|".join(CONFIGS)
-        raise FileNotFoundError(f"benchmark recipe {path} does not exist (--recipe PATH or --config {choices})")
-    cfg = OmegaConf.to_container(load_recipe(path, validate=False), resolve=True)
-    model = cfg["model"]
-    if model.get("backbone", {}).get("name") == "dinov3":
-        model["backbone"] = {"name": "dinov3", "variant": model["backbone"].get("variant", "vitl16"),
-                             "random_init": True, "precision": precision}
-    data = cfg.get("data", {})
-    return {
-        "recipe": str(path),
-        "model": model,
-        "crop_size": int(data.get("crop", {}).get("size", 512)),
-        "image_size": (int(data.get("width", BEHAVE_IMAGE[0])), int(data.get("height", BEHAVE_IMAGE[1]))),
-        "object_tokens": int(data.get("object_tokens", 64)),
-    }
-
-
-@functools.lru_cache(maxsize=1)
-def _synthetic_body_arrays() -> dict[str, Any]:
-    from tho import smpl_io
-    from tho.synth.body import model_arrays
-
-    return smpl_io.normalize_model(model_arrays("neutral"), "<synthetic SMPLH_NEUTRAL>", "smplh")
-
-
-def synthetic_body_model() -> torch.nn.Module:
-    """The synthetic world's procedural SMPL-H body (neutral), through the public BodyModel."""
-    from tho.body_model import BodyModel
-
-    return BodyModel({"neutral": _synthetic_body_arrays()}, model_type="smplh")
-
-
-def cached_features(out_channels: int, stride: int) -> "torch.nn.Module":
-    """The backbone of a run that skips it: THONet reads ``features [B, T, C, h, w]`` from the
-    batch (its feature-cache path), so the backbone's weights never take memory."""
-    from torch import nn
-
-    class CachedFeatures(nn.Module):
-        frozen = True
-
-        def forward(self, rgb):
-            raise RuntimeError("the backbone is skipped in this benchmark: batches must carry 'features'")
-
-    module = CachedFeatures()
-    module.out_channels, module.stride = out_channels, stride
-    return module
-
-
-def build_net(model_node: dict, body_model: torch.nn.Module, *, skip_backbone: bool) -> torch.nn.Module:
-    """THONet of ``model_node``; with ``skip_backbone`` its backbone is only sized (on the meta
-    device) and replaced by :func:`cached_features`."""
-    import torch
-
-    from tho import registry
-    from tho.model import THONet, build_thonet, validate_model_config
-
-    if not skip_backbone:
-        return build_thonet(model_node, body_model=body_model)
-    cfg = validate_model_config(model_node)
-    with torch.device("meta"):
-        sized = registry.build("backbone", cfg.backbone, path="model.backbone")
-    return THONet(
-        cfg,
-        backbone=cached_features(int(sized.out_channels), int(sized.stride)),
-        spatial=registry.build("spatial", cfg.spatial, path="model.spatial", dim=cfg.dim),
-        temporal=registry.build("temporal", cfg.temporal, path="model.temporal", dim=cfg.dim),
-        body_model=body_model,
-    )
-
-
-def resolve_device(name: str) -> torch.device:
-    import torch
-
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise SystemExit("tho bench: --device cuda, but torch sees no CUDA device")
-    return torch.device(name)
-
-
-def _sync(device: torch.device) -> None:
-    import torch
-
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
-# --------------------------------------------------------------------------- machine
-def matmul_rate(
-    device: torch.device, dtype: torch.dtype, n: Optional[int] = None, repeats: Optional[int] = None
-) -> float:
-    """Best FLOP/s of an ``n x n @ n x n`` matmul in ``dtype`` (``2 n^3`` FLOPs) after a warm-up:
-    the machine's attainable rate. Many short repeats on a CPU, where other processes share the
-    cores: the best of them is the rate of a quiet moment."""
-    import torch
-
-    n = n or (8192 if device.type == "cuda" else 2048)
-    repeats = repeats or (5 if device.type == "cuda" else 10)
-    a = torch.randn(n, n, device=device).to(dtype)
-    b = torch.randn(n, n, device=device).to(dtype)
-    best = float("inf")
-    for i in range(repeats + 1):
-        _sync(device)
-        t0 = time.perf_counter()
-        torch.mm(a, b)
-        _sync(device)
-        if i:  # the first call warms the kernels up
-            best = min(best, time.perf_counter() - t0)
-    return 2.0 * n**3 / best
-
-
-def machine_info(device: torch.device) -> dict[str, Any]:
-    import torch
-
-    info = {"device": str(device), "torch": torch.__version__, "threads": torch.get_num_threads(),
-            "cpu": platform.processor() or platform.machine()}
-    with contextlib.suppress(OSError):  # a shared machine's other work slows every figure down
-        info["load_average_1min"] = os.getloadavg()[0]
-    if device.type == "cpu":  # what the peak RSS means depends on it (see _measure_env)
-        info["malloc_mmap_threshold"] = os.environ.get("MALLOC_MMAP_THRESHOLD_")
-    with contextlib.suppress(OSError):  # no /proc (macOS, Windows): keep platform's name
-        names = re.findall(r"model name\s*:\s*(.+)", Path("/proc/cpuinfo").read_text())
-        if names:
-            info["cpu"] = names[0].strip()
-    if device.type == "cuda":
-        info["gpu"] = torch.cuda.get_device_name(device)
-    return info
-
-
-class PeakMemory:
-    """Peak memory of a phase: CUDA allocator peak, or the process's peak resident set on CPU."""
-
-    def __init__(self, device: torch.device):
-        self.device = device
-
-    def start(self) -> None:
-        import torch
-
-        if self.device.type == "cuda":
-            torch.cuda.reset_peak_memory_stats(self.device)
-            return
-        with contextlib.suppress(OSError):  # resets VmHWM to the current RSS (Linux >= 4.0)
-            Path("/proc/self/clear_refs").write_text("5")
-
-    def peak(self) -> dict[str, Any]:
-        import torch
-
-        if self.device.type == "cuda":
-            return {"bytes": int(torch.cuda.max_memory_allocated(self.device)), "kind": "cuda max_memory_allocated"}
-        try:
-            kib = int(re.search(r"VmHWM:\s+(\d+)", Path("/proc/self/status").read_text()).group(1))
-            return {"bytes": kib * 1024, "kind": "peak RSS of the inference phase (VmHWM)"}
-        except (OSError, AttributeError):
-            import resource
-
-            kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-            return {"bytes": kib * 1024, "kind": "peak RSS of the process (ru_maxrss)"}
 
 
 # --------------------------------------------------------------------------- synthetic inputs
@@ -368,7 +192,7 @@ class FrameSource:
                 **{f"prior_{k}": torch.from_numpy(self.prior[k][start:stop])[None].to(dev)
                    for k in ("global_orient", "body_pose", "betas", "transl")},
             }
-            _sync(dev)
+            sync(dev)
             self.crop_seconds += time.perf_counter() - t0
             if self.features is not None:
                 chunk["features"] = self.features[:, : stop - start]
@@ -390,25 +214,19 @@ class ModuleClock:
 
     def _enter(self, name: str):
         def hook(module, args):
-            _sync(self.device)
+            sync(self.device)
             self._t0[name] = time.perf_counter()
         return hook
 
     def _leave(self, name: str):
         def hook(module, args, out):
-            _sync(self.device)
+            sync(self.device)
             self.seconds[name] += time.perf_counter() - self._t0.pop(name)
         return hook
 
     def close(self) -> None:
         for h in self._handles:
             h.remove()
-
-
-def _autocast(device: torch.device, precision: str):
-    import torch
-
-    return torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
 def run_stream(net: torch.nn.Module, source, *, hop: int, device: torch.device, precision: str,
@@ -418,15 +236,15 @@ def run_stream(net: torch.nn.Module, source, *, hop: int, device: torch.device, 
 
     stream = StreamingTHO(net, hop=hop, vertices=vertices)
     spent = 0.0
-    with _autocast(device, precision):
+    with autocast(device, precision):
         for chunk in source:
             t0 = time.perf_counter()
             stream.push(chunk)
-            _sync(device)
+            sync(device)
             spent += time.perf_counter() - t0
         t0 = time.perf_counter()
         stream.flush()
-        _sync(device)
+        sync(device)
     return spent + time.perf_counter() - t0
 
 
@@ -596,43 +414,6 @@ def length_ratios(results: list[dict[str, Any]]) -> dict[str, float]:
     return out
 
 
-def write_json(path: Path, payload: Any) -> None:
-    from tho.run import atomic_write_text
-
-    atomic_write_text(path, json.dumps(payload, indent=2) + "\n")
-
-
-# --------------------------------------------------------------------------- CLI
-def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of ``tho bench`` (and ``tools/bench_tho.py``)."""
-    parser.add_argument("mode", nargs="?", choices=("speed", "streaming"), default="speed",
-                        help="speed/memory benchmark (default) or the streaming-lookahead accuracy study")
-    parser.add_argument("--config", choices=sorted(CONFIGS), default="demo",
-                        help="demo: recipes/demo.yaml's sizes; full: the paper's (DINOv3 ViT-L/16 with random "
-                        "weights, 512 crops)")
-    parser.add_argument("--recipe", default=None, help="benchmark this recipe's model instead of --config's")
-    parser.add_argument("--frames", type=int, nargs="+", default=[PAPER_FRAMES],
-                        help=f"sequence length(s); several give time/memory ratios (default {PAPER_FRAMES})")
-    parser.add_argument("--precision", nargs="+", choices=("fp32", "bf16"), default=["fp32", "bf16"])
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
-    parser.add_argument("--skip", default="", help=f"comma-separated stages not to run: {','.join(SKIPPABLE)} "
-                        "(skipping the backbone feeds random feature maps, as a feature cache would)")
-    parser.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
-    parser.add_argument("--repeats", type=int, default=1,
-                        help="timed passes per measurement; the fastest is reported (on a shared machine, the "
-                        "figure of a quiet moment, as the matmul rate is)")
-    parser.add_argument("--chunk", type=int, default=32, help="frames per input chunk (crops held at once)")
-    parser.add_argument("--hop", type=int, default=None, help="outputs per temporal pass (default max(256, 2R))")
-    parser.add_argument("--in-process", action="store_true",
-                        help="measure in this process instead of one fresh subprocess per measurement")
-    parser.add_argument("--out", default=None, help="JSON output (default runs/bench/<mode>_<config>.json)")
-    parser.add_argument("--ckpt", default=None, help="streaming: the checkpoint to study")
-    parser.add_argument("--lookaheads", type=int, nargs="+", default=None,
-                        help="streaming: lookaheads in frames (default 0, R/8, R/4, R/2, R)")
-    parser.add_argument("--sequences", type=int, default=0, help="streaming: test sequences to use (0 = all)")
-    return parser
-
-
 def _skips(text: str) -> tuple[str, ...]:
     items = tuple(s.strip() for s in text.split(",") if s.strip())
     bad = [s for s in items if s not in SKIPPABLE]
@@ -692,51 +473,3 @@ def run_speed(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_streaming(args: argparse.Namespace) -> int:
-    from omegaconf import OmegaConf
-
-    from tho.config import from_container
-    from tho.inference import full_lookahead, lookahead_errors
-    from tho.system import THOSystem
-    from tho.trainer import build_datamodule
-
-    if not args.ckpt or not Path(args.ckpt).is_file():
-        raise SystemExit(f"tho bench streaming: --ckpt must name a checkpoint file, got {args.ckpt!r}")
-    system = THOSystem.load_from_checkpoint(args.ckpt, map_location="cpu").eval()
-    net = system.net
-    full = full_lookahead(net.temporal)
-    lookaheads = args.lookaheads or sorted({0, full // 8, full // 4, full // 2, full})
-    cfg = from_container(OmegaConf.to_container(system.cfg, resolve=True))
-    dm = build_datamodule(cfg)
-    dm.setup("test")
-
-    def batches():
-        for i, batch in enumerate(dm.test_dataloader()):
-            if args.sequences and i >= args.sequences:
-                return
-            yield batch
-
-    rows = lookahead_errors(net, batches(), lookaheads)
-    keys = [k for k in rows[0] if k not in ("lookahead", "frames")]
-    print(f"streaming lookahead study: {args.ckpt}, {rows[0]['frames']} test frames, full lookahead {full} frames")
-    print(f"{'lookahead':>10}{'(s @30fps)':>11}" + "".join(f"{k:>28}" for k in keys))
-    for r in rows:
-        print(f"{r['lookahead']:>10}{r['lookahead'] / 30:>11.2f}" + "".join(f"{r[k]:>28.3f}" for k in keys))
-    out = Path(args.out or "runs/bench/streaming.json")
-    write_json(out, {"ckpt": str(args.ckpt), "full_lookahead": full, "rows": rows})
-    print(f"[tho] streaming study written to {out}")
-    return 0
-
-
-def run_bench(args: argparse.Namespace) -> int:
-    """Run ``tho bench`` from parsed :func:`add_bench_args` options."""
-    return run_streaming(args) if args.mode == "streaming" else run_speed(args)
-
-
-def main_bench(argv: Optional[list[str]] = None) -> int:
-    parser = add_bench_args(argparse.ArgumentParser(prog="tho bench", description=__doc__.split("\n\n")[0]))
-    return run_bench(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main_bench())

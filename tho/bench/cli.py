@@ -1,0 +1,57 @@
+"""``tho bench``'s options and the dispatch to each kind of measurement."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Optional
+
+from .pipeline import PAPER_FRAMES, SKIPPABLE
+from .workload import CONFIGS
+
+
+def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``tho bench`` (and ``tools/bench_tho.py``)."""
+    parser.add_argument("mode", nargs="?", choices=("speed", "streaming"), default="speed",
+                        help="speed/memory benchmark (default) or the streaming-lookahead accuracy study")
+    parser.add_argument("--config", choices=sorted(CONFIGS), default="demo",
+                        help="demo: recipes/demo.yaml's sizes; full: the paper's (DINOv3 ViT-L/16 with random "
+                        "weights, 512 crops)")
+    parser.add_argument("--recipe", default=None, help="benchmark this recipe's model instead of --config's")
+    parser.add_argument("--frames", type=int, nargs="+", default=[PAPER_FRAMES],
+                        help=f"sequence length(s); several give time/memory ratios (default {PAPER_FRAMES})")
+    parser.add_argument("--precision", nargs="+", choices=("fp32", "bf16"), default=["fp32", "bf16"])
+    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    parser.add_argument("--skip", default="", help=f"comma-separated stages not to run: {','.join(SKIPPABLE)} "
+                        "(skipping the backbone feeds random feature maps, as a feature cache would)")
+    parser.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="timed passes per measurement; the fastest is reported (on a shared machine, the "
+                        "figure of a quiet moment, as the matmul rate is)")
+    parser.add_argument("--chunk", type=int, default=32, help="frames per input chunk (crops held at once)")
+    parser.add_argument("--hop", type=int, default=None, help="outputs per temporal pass (default max(256, 2R))")
+    parser.add_argument("--in-process", action="store_true",
+                        help="measure in this process instead of one fresh subprocess per measurement")
+    parser.add_argument("--out", default=None, help="JSON output (default runs/bench/<mode>_<config>.json)")
+    parser.add_argument("--ckpt", default=None, help="streaming: the checkpoint to study")
+    parser.add_argument("--lookaheads", type=int, nargs="+", default=None,
+                        help="streaming: lookaheads in frames (default 0, R/8, R/4, R/2, R)")
+    parser.add_argument("--sequences", type=int, default=0, help="streaming: test sequences to use (0 = all)")
+    return parser
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """Run ``tho bench`` from parsed :func:`add_bench_args` options."""
+    if args.mode == "streaming":
+        from .streaming import run_streaming
+
+        return run_streaming(args)
+    from .pipeline import run_speed
+
+    return run_speed(args)
+
+
+def main_bench(argv: Optional[list[str]] = None) -> int:
+    parser = add_bench_args(argparse.ArgumentParser(prog="tho bench", description=__doc__.split("\n\n")[0]))
+    return run_bench(parser.parse_args(argv))
+
+

@@ -1,0 +1,122 @@
+"""The machine a benchmark runs on: device, attainable matmul rate, description, peak memory.
+
+Every benchmark sets what it achieves against :func:`matmul_rate` measured in the same run (a
+shared machine's speed drifts), and reports :func:`machine_info` (load average included) beside it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import re
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Optional
+
+if TYPE_CHECKING:
+    import torch
+
+# torch is imported where it is used: `tho --help` builds the bench parser without it
+
+
+def resolve_device(name: str) -> torch.device:
+    import torch
+
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise SystemExit("tho bench: --device cuda, but torch sees no CUDA device")
+    return torch.device(name)
+
+
+def sync(device: torch.device) -> None:
+    import torch
+
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def autocast(device: torch.device, precision: str):
+    import torch
+
+    return torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
+
+
+def matmul_rate(
+    device: torch.device, dtype: torch.dtype, n: Optional[int] = None, repeats: Optional[int] = None
+) -> float:
+    """Best FLOP/s of an ``n x n @ n x n`` matmul in ``dtype`` (``2 n^3`` FLOPs) after a warm-up:
+    the machine's attainable rate. Many short repeats on a CPU, where other processes share the
+    cores: the best of them is the rate of a quiet moment."""
+    import torch
+
+    n = n or (8192 if device.type == "cuda" else 2048)
+    repeats = repeats or (5 if device.type == "cuda" else 10)
+    a = torch.randn(n, n, device=device).to(dtype)
+    b = torch.randn(n, n, device=device).to(dtype)
+    best = float("inf")
+    for i in range(repeats + 1):
+        sync(device)
+        t0 = time.perf_counter()
+        torch.mm(a, b)
+        sync(device)
+        if i:  # the first call warms the kernels up
+            best = min(best, time.perf_counter() - t0)
+    return 2.0 * n**3 / best
+
+
+def machine_info(device: torch.device) -> dict[str, Any]:
+    import torch
+
+    info = {"device": str(device), "torch": torch.__version__, "threads": torch.get_num_threads(),
+            "cpu": platform.processor() or platform.machine()}
+    with contextlib.suppress(OSError):  # a shared machine's other work slows every figure down
+        info["load_average_1min"] = os.getloadavg()[0]
+    if device.type == "cpu":  # what the peak RSS means depends on it (see _measure_env)
+        info["malloc_mmap_threshold"] = os.environ.get("MALLOC_MMAP_THRESHOLD_")
+    with contextlib.suppress(OSError):  # no /proc (macOS, Windows): keep platform's name
+        names = re.findall(r"model name\s*:\s*(.+)", Path("/proc/cpuinfo").read_text())
+        if names:
+            info["cpu"] = names[0].strip()
+    if device.type == "cuda":
+        info["gpu"] = torch.cuda.get_device_name(device)
+    return info
+
+
+class PeakMemory:
+    """Peak memory of a phase: CUDA allocator peak, or the process's peak resident set on CPU."""
+
+    def __init__(self, device: torch.device):
+        self.device = device
+
+    def start(self) -> None:
+        import torch
+
+        if self.device.type == "cuda":
+            torch.cuda.reset_peak_memory_stats(self.device)
+            return
+        with contextlib.suppress(OSError):  # resets VmHWM to the current RSS (Linux >= 4.0)
+            Path("/proc/self/clear_refs").write_text("5")
+
+    def peak(self) -> dict[str, Any]:
+        import torch
+
+        if self.device.type == "cuda":
+            return {"bytes": int(torch.cuda.max_memory_allocated(self.device)), "kind": "cuda max_memory_allocated"}
+        try:
+            kib = int(re.search(r"VmHWM:\s+(\d+)", Path("/proc/self/status").read_text()).group(1))
+            return {"bytes": kib * 1024, "kind": "peak RSS of the inference phase (VmHWM)"}
+        except (OSError, AttributeError):
+            import resource
+
+            kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+            return {"bytes": kib * 1024, "kind": "peak RSS of the process (ru_maxrss)"}
+
+
+def write_json(path: Path, payload: Any) -> None:
+    from tho.run import atomic_write_text
+
+    atomic_write_text(path, json.dumps(payload, indent=2) + "\n")
+
