@@ -88,5 +88,6 @@ def test_missing_fits_and_masks_are_counted(tmp_path, body_dir):
     assert dm.records("train")[0].source_index.tolist() == [0, 1, 2, 3, 5, 6, 7, 8, 9]
     report = check_dataset(tmp_path, "intercap", image_size=[64, 48])
     assert report.exit_code == 0 and "no object mask 1" in report.format()
-    (tmp_path / "Data/calibration_third/Color.json").unlink()
+    for which in ("first", "second", "third"):
+        (tmp_path / f"Data/calibration_{which}/Color.json").unlink()
     assert check_dataset(tmp_path, "intercap").exit_code == 1

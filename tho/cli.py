@@ -4,7 +4,7 @@
     tho validate|test RECIPE|RUN_DIR [k=v ...] --ckpt last|best|PATH
     tho config RECIPE [k=v ...]
     tho plugins list [KIND] [PATTERN] | tho plugins doctor
-    tho data synth --out DIR ... | tho data check ROOT --dataset behave|intercap
+    tho data synth --out DIR ... | tho data check ROOT --dataset behave|intercap | tho data prepare intercap ROOT
 
 Heavy imports (torch, lightning, plugins) happen inside the verbs, so `tho --help` is instant and
 works even when an installed third-party plugin is broken.
@@ -68,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
                     description="Import every plugin entry point and report failures.")
 
     p = sub.add_parser("data", help="synthetic world and dataset checks", description="Dataset tools.")
-    dsub = p.add_subparsers(dest="data_verb", metavar="synth|check")
+    dsub = p.add_subparsers(dest="data_verb", metavar="synth|check|prepare")
     dsub.required = True
     ps = dsub.add_parser("synth", help="generate the synthetic world (BEHAVE 30 fps layout)",
                          description="Generate the deterministic synthetic world in the BEHAVE 30 fps layout.")
@@ -84,6 +84,27 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("root")
     pc.add_argument("--dataset", choices=["behave", "intercap"], required=True)
     pc.add_argument("--split", default=None, help="split file to check against (optional)")
+    pc.add_argument("--body-models", default="", metavar="DIR", help="body model folder (smplx/ for InterCap, "
+                    "smplh/ for BEHAVE views other than 1): the ground truth is then loaded exactly as training does")
+    pc.add_argument("--images", type=int, default=3, metavar="N",
+                    help="frames per sequence whose image and masks are decoded (default 3: first, middle, last)")
+    pc.add_argument("--all-images", action="store_true", help="decode every frame's image and masks")
+    pc.add_argument("--sequences", type=int, default=0, metavar="N",
+                    help="load ground truth and decode images of N evenly spread sequences only (default: all)")
+    pc.add_argument("--no-ground-truth", action="store_true", help="do not load the ground truth")
+    pp = dsub.add_parser("prepare", help="write what a released dataset lacks (InterCap's masks)",
+                         description="Write the masks InterCap's release does not contain: object masks rendered "
+                         "from the fits, human masks copied from --human-masks or rendered from the SMPL-X fits. "
+                         "Each sequence's masks appear all at once; existing masks are kept unless --force.")
+    pp.add_argument("dataset", help="a datamodule plugin with a prepare() step (intercap)")
+    pp.add_argument("root")
+    pp.add_argument("--body-models", required=True, metavar="DIR", help="folder with smplx/SMPLX_{MALE,FEMALE}.*")
+    pp.add_argument("--human-masks", default="", metavar="DIR", help="your person segmentation, laid out as "
+                    "RGBD_Images (<sub>/<obj>/Seg_<k>/Frames_Cam<c>/[mask/]<frame>[_person|_human|_mask].png|jpg); "
+                    "default: rendered from the SMPL-X fits")
+    pp.add_argument("--camera", type=int, default=1)
+    pp.add_argument("--sequence", action="append", default=None, help="only this sequence (repeatable)")
+    pp.add_argument("--force", action="store_true", help="rewrite masks that exist")
     from .predict import add_predict_args
 
     p = sub.add_parser("predict", help="run a trained model on a video and draw the result",
@@ -282,9 +303,16 @@ def cmd_data(args) -> int:
                               width=args.width, height=args.height, workers=args.workers)
         print(f"[tho] synthetic world written to {path}")
         return 0
+    if args.data_verb == "prepare":
+        from .data.check import prepare_dataset
+
+        return prepare_dataset(args.root, args.dataset, body_models=args.body_models, human_masks=args.human_masks,
+                               camera=args.camera, sequences=args.sequence, force=args.force)
     from .data.check import check_dataset
 
     keys = {"split": args.split} if args.split else {}
+    keys.update(body_models=args.body_models, ground_truth=not args.no_ground_truth,
+                images=-1 if args.all_images else args.images, sequences=args.sequences)
     report = check_dataset(Path(args.root), args.dataset, **keys)
     print(report.format())
     return report.exit_code

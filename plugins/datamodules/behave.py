@@ -40,7 +40,7 @@ import cv2
 import numpy as np
 
 from tho.data.body import params_to_frame
-from tho.data.check import DatasetReport, SequenceStats, check_templates, log_summary
+from tho.data.check import DatasetReport, SequenceStats, check_records, check_templates, log_summary, spread
 from tho.data.config import DataConfig
 from tho.data.datamodule import THODataModule
 from tho.data.record import GroundTruth, SequenceRecord
@@ -363,8 +363,10 @@ class BehaveReader:
             stats.append(st)
         return records, stats
 
-    def check(self) -> DatasetReport:
-        """Scan every sequence folder (no ground truth loaded) and report."""
+    def check(self, *, ground_truth: bool = True, images: int = 3, sequences: int = 0) -> DatasetReport:
+        """Scan every sequence folder, load the ground truth of each as training does and decode
+        ``images`` frames per record (``-1``: all); ``sequences`` > 0: only that many sequences
+        (evenly spread) load ground truth and decode images."""
         report = DatasetReport(str(self.root), "behave")
         try:
             self.intrinsics()
@@ -375,6 +377,12 @@ class BehaveReader:
             report.problems.append(f"sequences folder not found: {seq_root}")
             return report
         names = sorted(d.name for d in seq_root.iterdir() if d.is_dir())
+        if ground_truth and self.cfg.view != 1 and self.body_model is None:
+            report.warnings.append(
+                f"no body model given (--body-models): view {self.cfg.view}'s ground truth not checked"
+            )
+        gt = ground_truth and (self.cfg.view == 1 or self.body_model is not None)
+        deep = set(spread(names, sequences))
         categories: set[str] = set()
         for seq in names:
             if not (self.params_dir(seq) / SMPL_FILE).is_file():
@@ -382,10 +390,15 @@ class BehaveReader:
                 continue
             try:
                 self.extrinsics(seq)
-                records, st = self.scan(seq, with_gt=False)
+                records, st = self.scan(seq, with_gt=gt and seq in deep)
                 categories.update(r.category for r in records)
-            except (FileNotFoundError, ValueError) as exc:
+                if seq in deep:
+                    check_records(report, records, images)
+            except FileNotFoundError as exc:
                 st = SequenceStats(seq, error=str(exc))
+            except ValueError as exc:  # training stops on it
+                st = SequenceStats(seq, error=str(exc))
+                report.problems.append(str(exc))
             report.sequences.append(st)
         try:
             spl = read_split(self.path(self.cfg.split))
@@ -420,7 +433,20 @@ class BehaveDataModule(THODataModule):
         return records
 
     @classmethod
-    def check(cls, root: str, **options) -> DatasetReport:
-        """Report on the BEHAVE tree at ``root`` (``options``: :class:`BehaveConfig` keys)."""
+    def check(
+        cls,
+        root: str,
+        *,
+        body_models: str = "",
+        ground_truth: bool = True,
+        images: int = 3,
+        sequences: int = 0,
+        **options,
+    ) -> DatasetReport:
+        """Report on the BEHAVE tree at ``root`` (``options``: :class:`BehaveConfig` keys;
+        ``body_models``: a folder with ``smplh/``, needed for the ground truth of views other than 1)."""
         cfg = make_config(BehaveConfig, {"root": root, **options}, "data")
-        return BehaveReader(cfg).check()
+        body = None
+        if body_models and cfg.view != 1:
+            body = cls(cfg, body_model_cfg={"name": "smplh", "model_dir": body_models}).body_model
+        return BehaveReader(cfg, body_model=body).check(ground_truth=ground_truth, images=images, sequences=sequences)

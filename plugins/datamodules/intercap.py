@@ -1,20 +1,35 @@
 """``intercap``: the InterCap dataset (Huang et al. 2022; paper Sec. 4.1, VisTracker's split).
 
-Layout (FORMATS.md): frames ``RGBD_Images/<sub>/<obj>/Seg_<k>/Frames_Cam<c>/color/<frame>.jpg``
-with masks ``.../Frames_Cam<c>/mask/<frame>_human.png`` and ``<frame>_object.png``; SMPL-X fits
-``Res/<sub>/<obj>/Seg_<k>/res_2.pkl`` (``global_orient``, ``body_pose (T, 63)``, ``betas``,
-``transl``, 12-component hand PCA ``left_hand_pose`` / ``right_hand_pose``, object ``ob_pose``
-(axis-angle) and ``ob_trans``), as arrays over frames or as one dict per frame; calibration
-``Data/calibration_third/Color.json`` (camera 1) and ``Color_<c>.json`` with ``f``, ``c`` and
-the world -> camera ``R`` (rotation vector), ``T``; object templates ``objs/<id>.ply``.
+The release's layout (RGBD_Images.zip, Res.zip from intercap.is.tue.mpg.de; ``Data/`` and
+``objs/`` from the master branch of github.com/YinghaoHuang91/InterCap, as StackFLOW's
+``docs/DATA_PRE.md`` copies them):
+
+- frames ``RGBD_Images/<sub>/<obj>/Seg_<k>/Frames_Cam<c>/color/<frame>.jpg`` (``<obj>`` is the
+  motion, one object per motion);
+- fits ``Res/<sub>/<obj>/Seg_<k>/res_1.pkl`` (SMPL-X: a list with one dict per frame, arrays
+  shaped ``(1, D)``: ``global_orient``, ``body_pose``, ``betas``, ``transl``, 12-component hand PCA
+  ``left_hand_pose`` / ``right_hand_pose``, ...; no object pose) and ``res_2.pkl`` (``ob_pose``
+  axis-angle, ``ob_trans``); the files of ``fit_files`` are combined, the first one holding a key
+  wins, so a single file with every key is read too. Besides per-frame lists, a dict of arrays
+  over frames is accepted, with each key either ``(T, D)`` (``(T, 21, 3)``) or flattened as
+  InterCap's fitting code saves it (``prox_second/prox/fit_single_frame.py``: ``(1, T * D)``);
+- calibration ``Data/calibration_{first,second,third}/Color.json`` (camera 1) and
+  ``Color_<c>.json`` with ``f``, ``c`` and the world -> camera ``R`` (rotation vector), ``T``.
+  Which of the three sets a sequence uses depends on its subject and motion
+  (:func:`calibration_set`); ``calib_dir`` pins one set instead;
+- object templates ``objs/<id>.ply``, not centred.
+
+The release has no masks. ``tho data prepare intercap ROOT`` writes them where the reader looks
+(``Frames_Cam<c>/mask/<frame>_human.png`` and ``<frame>_object.png``; see
+:mod:`tho_plugins.datamodules.intercap_masks` and the README).
 
 What the reader does: sequences are ``<sub>_<obj>_Seg_<k>``; the test split is subjects 09 and
 10 (``test_subjects``), the rest train, unless a split file is given. A frame's fit is the row
 of its number. Ground truth goes from the world into camera ``camera``'s frame; the templates are
 not centred in the files, so they are centred (``tho.data.ObjectTemplate.offset``) and the offset
 is folded into the translation: ``T_centred = T + R @ offset``. Hand poses are expanded from the
-PCA with the SMPL-X model's hand components (from the body model's folder). Frames without a fit
-or a mask are skipped and counted. Lens distortion is ignored.
+PCA with the SMPL-X model's hand components (from the body model's folder). Frames without a fit,
+with a non-finite fit or without a mask are skipped and counted. Lens distortion is ignored.
 """
 
 from __future__ import annotations
@@ -30,7 +45,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from tho.data.body import params_to_frame
-from tho.data.check import DatasetReport, SequenceStats, check_templates, log_summary
+from tho.data.check import DatasetReport, SequenceStats, check_records, check_templates, log_summary, spread
 from tho.data.config import DataConfig
 from tho.data.datamodule import THODataModule
 from tho.data.record import GroundTruth, SequenceRecord
@@ -40,7 +55,12 @@ from tho.registry import make_config, register
 
 from ..objects.intercap import CATEGORIES
 
-# InterCap's subjects (the release's subject list)
+# The subjects' genders. InterCap's own fitting code picks the male SMPL-X model for subjects 01,
+# 02, 04, 05 and 10 and the female one otherwise (YinghaoHuang91/InterCap, master,
+# prox_second/prox/main.py, main()); VisTracker (xiexh20/VisTracker, behave/seq_utils.py,
+# save_intercap_info: gender_map) and posepile (isarandi/posepile,
+# src/posepile/ds/intercap/main.py, make_dataset_unsegmented: genders) agree. (StackFLOW's
+# intercap_metadata.py SUBID_GENDER says male for 09, against the fitting code.)
 SUBJECT_GENDERS = {
     1: "male",
     2: "male",
@@ -50,26 +70,56 @@ SUBJECT_GENDERS = {
     6: "female",
     7: "female",
     8: "female",
-    9: "male",
+    9: "female",
     10: "male",
 }
+# width per frame of the fit keys the reader uses (hands: any PCA count, or 45)
+FIT_WIDTHS = {"global_orient": 3, "body_pose": 63, "transl": 3, "ob_pose": 3, "ob_trans": 3}
+HAND_KEYS = ("left_hand_pose", "right_hand_pose")
 FIT_KEYS = ("global_orient", "body_pose", "betas", "transl", "ob_pose", "ob_trans")
+CALIBRATION_SETS = ("first", "second", "third")
+
+
+def calibration_set(subject: int, motion: int) -> str:
+    """The calibration set (``Data/calibration_<set>``) of a subject's motion.
+
+    The rule is VisTracker's ``get_config_idx`` (xiexh20/VisTracker, behave/seq_utils.py; index
+    0, 1, 2) and posepile's ``get_extrinsic_matrices`` (isarandi/posepile,
+    src/posepile/ds/intercap/main.py: the default matrices, both cameras 2 and 3 replaced, only
+    camera 3 replaced). Set 0 is ``calibration_first``, 1 ``calibration_second`` and 2
+    ``calibration_third``: posepile's matrices are the inverses of those files' ``R``, ``T``
+    (cameras 2 and 3 differ; 1, 4, 5 and 6 are the same in all three sets).
+    """
+    if subject in (8, 9, 10) or (subject in (1, 2, 4, 5, 6, 7) and motion in (8, 9, 10)):
+        return "second"
+    if (subject == 3 and motion in (8, 9, 10)) or (subject in (5, 6, 7) and motion in range(1, 8)):
+        return "third"
+    return "first"  # subjects 01-03 motions 1-7, subject 04 motions 1-7
 
 
 def _default_test_subjects() -> list[int]:
     return [9, 10]
 
 
+def _default_fit_files() -> list[str]:
+    return ["res_1.pkl", "res_2.pkl"]
+
+
 @dataclass
 class InterCapConfig(DataConfig):
-    """Where the InterCap tree is and how to read it (paths relative to ``root`` unless absolute)."""
+    """Where the InterCap tree is and how to read it (paths relative to ``root`` unless absolute).
+
+    ``calib_dir``: empty picks ``<calib_root>/calibration_<set>`` per sequence
+    (:func:`calibration_set`); a folder pins that one for every sequence.
+    """
 
     root: str = ""
     camera: int = 1
     images_dir: str = "RGBD_Images"
     fits_dir: str = "Res"
-    fit_file: str = "res_2.pkl"
-    calib_dir: str = "Data/calibration_third"
+    fit_files: list[str] = field(default_factory=_default_fit_files)
+    calib_root: str = "Data"
+    calib_dir: str = ""
     image_size: tuple[int, int] = (1920, 1080)
     test_subjects: list[int] = field(default_factory=_default_test_subjects)
     split: str = ""
@@ -82,18 +132,46 @@ def _number(name: str) -> Optional[int]:
     return int(digits) if digits else None
 
 
-def _stack_fits(data, path: Path) -> dict[str, np.ndarray]:
-    """A fit file as arrays over frames (it may hold one dict per frame)."""
+def _frame_arrays(data, path: Path) -> dict[str, np.ndarray]:
+    """A fit file as ``{key: [T, D]}``: a list of per-frame dicts (arrays ``(1, D)``) or a dict of
+    arrays over frames (``(T, D)``, ``(T, J, 3)`` or flattened ``(1, T * D)``)."""
     if isinstance(data, (list, tuple)):
-        if not data or not isinstance(data[0], dict):
+        if not data or not all(isinstance(d, dict) for d in data):
             raise ValueError(f"{path}: expected a dict of arrays or a list of per-frame dicts")
-        data = {k: np.stack([np.asarray(d[k]).reshape(-1) for d in data]) for k in data[0]}
+        keys = [k for k in data[0] if k in FIT_WIDTHS or k in HAND_KEYS or k == "betas"]
+        out = {}
+        for k in keys:
+            try:
+                out[k] = np.stack([np.asarray(d[k], dtype=np.float32).reshape(-1) for d in data])
+            except (KeyError, ValueError) as exc:
+                raise ValueError(f"{path}: key {k!r} is missing or has another size in some frames ({exc})") from None
+            if k in FIT_WIDTHS and out[k].shape[1] != FIT_WIDTHS[k]:
+                raise ValueError(
+                    f"{path}: {k!r} has shape {np.shape(data[0][k])} per frame, expected {FIT_WIDTHS[k]} values"
+                )
+        return out
     if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a dict of arrays, got {type(data).__name__}")
-    missing = [k for k in FIT_KEYS if k not in data]
-    if missing:
-        raise ValueError(f"{path} has no {missing} (it has {sorted(data)}); expected {list(FIT_KEYS)}")
-    return {k: np.asarray(v, dtype=np.float32) for k, v in data.items() if np.asarray(v).dtype != object}
+        raise ValueError(f"{path}: expected a dict of arrays or a list of per-frame dicts, got {type(data).__name__}")
+    arrays = {k: np.asarray(v, dtype=np.float32) for k, v in data.items() if k in FIT_WIDTHS or k in HAND_KEYS or k == "betas"}
+    ref = next((k for k in ("transl", "ob_trans", "global_orient", "ob_pose") if k in arrays), None)
+    if ref is None:
+        return arrays
+    n = arrays[ref].size // 3
+    out = {}
+    for k, a in arrays.items():
+        if k == "betas":  # one row per subject, or one per frame
+            out[k] = a.reshape(len(a), -1) if a.ndim >= 2 and len(a) == n else a.reshape(1, -1)
+            continue
+        width = FIT_WIDTHS.get(k)
+        if width is None:  # hand PCA: any number of components
+            width = a.size // n if n and a.size % n == 0 else -1
+        if width <= 0 or a.size != n * width:
+            raise ValueError(
+                f"{path}: {k!r} has shape {a.shape}, expected {n} frames of {FIT_WIDTHS.get(k, 'D')} values "
+                f"((T, D) or flattened (1, T * D), T from {ref!r})"
+            )
+        out[k] = a.reshape(n, width)
+    return out
 
 
 class InterCapReader:
@@ -121,14 +199,26 @@ class InterCapReader:
     def path(self, p: str) -> Path:
         return Path(p) if os.path.isabs(p) else self.root / p
 
-    def calibration(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """K ``[3, 3]`` and world -> camera ``(R [3, 3], T [3])`` of ``camera``."""
+    def calibration_dir(self, seq: str) -> Path:
+        """The calibration folder of ``seq`` (the set of its subject and motion, or ``calib_dir``)."""
+        if self.cfg.calib_dir:
+            return self.path(self.cfg.calib_dir)
+        sub, obj, _ = self.parse(seq)
+        if _number(sub) is None or _number(obj) is None:
+            raise ValueError(f"sequence {seq}: cannot tell its subject and motion numbers (for the calibration set)")
+        return self.path(self.cfg.calib_root) / f"calibration_{calibration_set(_number(sub), _number(obj))}"
+
+    def calibration(self, seq: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """K ``[3, 3]`` and world -> camera ``(R [3, 3], T [3])`` of ``camera`` for ``seq``."""
         c = self.cfg.camera
-        path = self.path(self.cfg.calib_dir) / ("Color.json" if c == 1 else f"Color_{c}.json")
+        path = self.calibration_dir(seq) / ("Color.json" if c == 1 else f"Color_{c}.json")
         if not path.is_file():
-            raise FileNotFoundError(f"InterCap calibration of camera {c} not found: {path}")
-        data = json.loads(path.read_text())
+            raise FileNotFoundError(
+                f"InterCap calibration of camera {c} for {seq} not found: {path} (copy Data/ from the master "
+                "branch of github.com/YinghaoHuang91/InterCap into the dataset root)"
+            )
         try:
+            data = json.loads(path.read_text())
             (fx, fy), (cx, cy) = data["f"], data["c"]
             R = np_axis_angle_to_matrix(np.asarray(data["R"], dtype=np.float32).reshape(3))
             T = np.asarray(data["T"], dtype=np.float32).reshape(3)
@@ -179,22 +269,43 @@ class InterCapReader:
             raise ValueError(f"sequence {seq}: unknown InterCap subject {self.parse(seq)[0]!r}")
         return SUBJECT_GENDERS[sub]
 
-    def fits(self, seq: str) -> dict[str, np.ndarray]:
+    def camera_dir(self, seq: str) -> Path:
         sub, obj, seg = self.parse(seq)
-        path = self.path(self.cfg.fits_dir) / sub / obj / seg / self.cfg.fit_file
-        if not path.is_file():
-            raise FileNotFoundError(f"InterCap fits of {seq} not found: {path}")
-        try:
-            with open(path, "rb") as f:
-                data = pickle.load(f, encoding="latin1")  # the user's own annotation file
-        except (pickle.UnpicklingError, EOFError, OSError) as exc:
-            raise ValueError(f"cannot read {path}: {exc}") from exc
-        return _stack_fits(data, path)
+        return self.path(self.cfg.images_dir) / sub / obj / seg / f"Frames_Cam{self.cfg.camera}"
 
-    def scan(self, seq: str, *, with_gt: bool = True) -> tuple[list[SequenceRecord], SequenceStats]:
-        stats = SequenceStats(seq)
+    def fits(self, seq: str) -> dict[str, np.ndarray]:
+        """The fits of ``seq`` as ``{key: [T, D]}``, combined over ``fit_files`` (first file wins)."""
         sub, obj, seg = self.parse(seq)
-        cam_dir = self.path(self.cfg.images_dir) / sub / obj / seg / f"Frames_Cam{self.cfg.camera}"
+        folder = self.path(self.cfg.fits_dir) / sub / obj / seg
+        paths = [folder / name for name in self.cfg.fit_files if (folder / name).is_file()]
+        if not paths:
+            raise FileNotFoundError(
+                f"InterCap fits of {seq} not found: none of {list(self.cfg.fit_files)} in {folder}"
+            )
+        out: dict[str, np.ndarray] = {}
+        for path in paths:
+            try:
+                with open(path, "rb") as f:
+                    data = pickle.load(f, encoding="latin1")  # the user's own annotation file
+            except (pickle.UnpicklingError, EOFError, OSError, AttributeError, ImportError) as exc:
+                raise ValueError(f"cannot read {path}: {exc}") from None
+            for k, v in _frame_arrays(data, path).items():
+                out.setdefault(k, v)
+        missing = [k for k in FIT_KEYS if k not in out]
+        if missing:
+            raise ValueError(
+                f"InterCap fits of {seq} ({', '.join(p.name for p in paths)} in {folder}) have no {missing}; "
+                f"expected SMPL-X keys (res_1.pkl) and ob_pose / ob_trans (res_2.pkl)"
+            )
+        return out
+
+    def scan(
+        self, seq: str, *, with_gt: bool = True, require_masks: bool = True
+    ) -> tuple[list[SequenceRecord], SequenceStats]:
+        """The record of ``seq`` and its frame counts (``require_masks=False``: every registered
+        frame, whether or not its masks exist yet -- what ``tho data prepare`` renders)."""
+        stats = SequenceStats(seq)
+        cam_dir = self.camera_dir(seq)
         color, masks = cam_dir / "color", cam_dir / "mask"
         if not color.is_dir():
             raise FileNotFoundError(f"InterCap frames of {seq}, camera {self.cfg.camera}, not found: {color}")
@@ -202,19 +313,25 @@ class InterCapReader:
         stats.frames = len(frames)
         mask_files = set(os.listdir(masks)) if masks.is_dir() else set()
         fits = self.fits(seq)
-        n_fit = len(fits["transl"])
+        n_fit = min(len(v) for k, v in fits.items() if k != "betas")
+        finite = np.ones(n_fit, bool)
+        for k, v in fits.items():
+            finite &= np.isfinite(v[:n_fit]).all(1) if len(v) >= n_fit else np.isfinite(v).all()
         keep, rows, mask_paths = [], [], []
         for pos, stem in enumerate(frames):
             row = int(stem) if stem.isdigit() else pos
             if row >= n_fit:
                 stats.skip("unregistered frame")
                 continue
+            if not finite[row]:
+                stats.skip("non-finite fit")
+                continue
             names = []
             for kind in ("human", "object"):
                 name = next(
                     (f"{stem}_{kind}{ext}" for ext in (".png", ".jpg") if f"{stem}_{kind}{ext}" in mask_files), None
                 )
-                names.append(name)
+                names.append(name if name or require_masks else f"{stem}_{kind}.png")
             if names[0] is None or names[1] is None:
                 stats.skip("no human mask" if names[0] is None else "no object mask")
                 continue
@@ -225,7 +342,7 @@ class InterCapReader:
         if len(keep) < self.cfg.min_frames:
             stats.skip("short part", len(keep))
             return [], stats
-        K, R, T = self.calibration()
+        K, R, T = self.calibration(seq)
         category, gender = self.category(seq), self.gender(seq)
         record = SequenceRecord(
             name=seq,
@@ -240,43 +357,46 @@ class InterCapReader:
             template_root=str(self.root),
             source_index=np.asarray(keep),
             num_source_frames=len(frames),
-            gt=self._ground_truth(fits, np.asarray(rows), category, gender, R, T) if with_gt else None,
+            gt=self.ground_truth(seq, fits, np.asarray(rows), category, gender, R, T) if with_gt else None,
             view=f"cam{self.cfg.camera}",
         )
         stats.usable, stats.parts = len(record), 1
         return [record], stats
 
     def _hands(self, fits: dict, rows: np.ndarray, gender: str) -> Optional[np.ndarray]:
-        if "left_hand_pose" not in fits or "right_hand_pose" not in fits or self.hand_components is None:
+        if any(k not in fits for k in HAND_KEYS) or self.hand_components is None:
             return None
         comps = self.hand_components(gender)
         if comps is None:
             return None
         out = []
-        for side in ("l", "r"):
-            pca = fits["left_hand_pose" if side == "l" else "right_hand_pose"][rows]
+        for side, key in (("l", "left_hand_pose"), ("r", "right_hand_pose")):
+            pca = fits[key][rows]
             full = pca if pca.shape[1] == 45 else pca @ comps[f"hands_components{side}"][: pca.shape[1]]
             if not self.cfg.hand_flat_mean:
                 full = full + comps[f"hands_mean{side}"]
             out.append(full.reshape(len(rows), 15, 3))
         return np_axis_angle_to_matrix(np.concatenate(out, axis=1))
 
-    def _ground_truth(self, fits, rows, category, gender, R_c, T_c) -> GroundTruth:
+    def ground_truth(self, seq, fits, rows, category, gender, R_c, T_c, *, pelvis: bool = True) -> GroundTruth:
+        """The ground truth of ``rows`` in camera ``camera``'s frame. ``pelvis=False`` (for
+        ``tho data check`` without a body model) skips the turn about the SMPL-X pelvis and gives
+        a ground truth of the right shapes but not in the camera frame."""
         n = len(rows)
         betas = fits["betas"]
-        betas = (
-            betas[rows]
-            if betas.ndim == 2 and len(betas) > 1
-            else np.broadcast_to(betas.reshape(-1), (n, betas.shape[-1]))
-        )[:, :10]
-        go = np_axis_angle_to_matrix(fits["global_orient"][rows].reshape(n, 3))
+        betas = (betas[rows] if len(betas) > 1 else np.broadcast_to(betas[0], (n, betas.shape[-1])))[:, :10]
+        if betas.shape[1] < 10:
+            raise ValueError(f"InterCap fits of {seq}: 'betas' has {betas.shape[1]} values, expected at least 10")
+        go = np_axis_angle_to_matrix(fits["global_orient"][rows])
         body = np_axis_angle_to_matrix(fits["body_pose"][rows].reshape(n, 21, 3))
-        if self.body_model is None:
-            raise ValueError("reading InterCap ground truth needs the body model (the SMPL-X pelvis)")
-        go, transl = params_to_frame(self.body_model, R_c, T_c, go, fits["transl"][rows].reshape(n, 3), betas, gender)
-        obj_R = np_axis_angle_to_matrix(fits["ob_pose"][rows].reshape(n, 3))
+        transl = fits["transl"][rows]
+        if pelvis:
+            if self.body_model is None:
+                raise ValueError("reading InterCap ground truth needs the body model (the SMPL-X pelvis)")
+            go, transl = params_to_frame(self.body_model, R_c, T_c, go, transl, betas, gender)
+        obj_R = np_axis_angle_to_matrix(fits["ob_pose"][rows])
         offset = self.template_offset(category) if self.template_offset is not None else np.zeros(3, np.float32)
-        obj_T = fits["ob_trans"][rows].reshape(n, 3) + obj_R @ offset  # fold the template's centring in
+        obj_T = fits["ob_trans"][rows] + obj_R @ offset  # fold the template's centring in
         return GroundTruth(
             global_orient=go,
             body_pose=body,
@@ -298,24 +418,47 @@ class InterCapReader:
             stats.append(st)
         return records, stats
 
-    def check(self) -> DatasetReport:
+    def check(self, *, ground_truth: bool = True, images: int = 3, sequences: int = 0) -> DatasetReport:
+        """Scan every sequence, load its ground truth as training does (with the pelvis turn when
+        a body model is given) and decode ``images`` frames per sequence (``-1``: all); with
+        ``sequences`` > 0 only that many sequences (evenly spread) load ground truth and images."""
         report = DatasetReport(str(self.root), "intercap")
         try:
-            self.calibration()
             names = self.available()
         except (FileNotFoundError, ValueError) as exc:
             report.problems.append(str(exc))
             return report
+        if ground_truth and self.body_model is None:
+            report.warnings.append(
+                "no body model given (--body-models): ground truth loaded without the SMPL-X pelvis turn"
+            )
+        deep = set(spread(names, sequences))
         categories = set()
         for seq in names:
             try:
                 records, st = self.scan(seq, with_gt=False)
                 categories.update(r.category for r in records)
-            except (FileNotFoundError, ValueError) as exc:
+                if records and seq in deep:
+                    self._check_gt(seq, records[0], ground_truth)
+                    check_records(report, records, images)
+            except FileNotFoundError as exc:  # training skips the sequence
                 st = SequenceStats(seq, error=str(exc))
+            except ValueError as exc:  # training stops on it
+                st = SequenceStats(seq, error=str(exc))
+                report.problems.append(str(exc))
             report.sequences.append(st)
         check_templates(report, categories, self.root)
         return report
+
+    def _check_gt(self, seq: str, record: SequenceRecord, ground_truth: bool) -> None:
+        if not ground_truth:
+            return
+        fits = self.fits(seq)
+        rows = np.array([int(f) if f.isdigit() else int(p) for f, p in zip(record.frame_ids, record.source_index)])
+        K, R, T = self.calibration(seq)
+        self.ground_truth(
+            seq, fits, rows, record.category, record.gender, R, T, pelvis=self.body_model is not None
+        )
 
 
 @register("datamodule", "intercap", config=InterCapConfig)
@@ -352,7 +495,30 @@ class InterCapDataModule(THODataModule):
         return records
 
     @classmethod
-    def check(cls, root: str, **options) -> DatasetReport:
-        """Report on the InterCap tree at ``root`` (``options``: :class:`InterCapConfig` keys)."""
+    def check(
+        cls,
+        root: str,
+        *,
+        body_models: str = "",
+        ground_truth: bool = True,
+        images: int = 3,
+        sequences: int = 0,
+        **options,
+    ) -> DatasetReport:
+        """Report on the InterCap tree at ``root`` (``options``: :class:`InterCapConfig` keys).
+
+        With ``body_models`` (a folder with ``smplx/``) the ground truth is loaded exactly as
+        training loads it; without, everything but the pelvis turn is (a warning says so)."""
         cfg = make_config(InterCapConfig, {"root": root, **options}, "data")
-        return InterCapReader(cfg).check()
+        if not body_models:
+            return InterCapReader(cfg).check(ground_truth=ground_truth, images=images, sequences=sequences)
+        dm = cls(cfg, body_model_cfg={"name": "smplx", "model_dir": body_models})
+        return dm.reader().check(ground_truth=ground_truth, images=images, sequences=sequences)
+
+    @classmethod
+    def prepare(cls, root: str, **options) -> int:
+        """``tho data prepare intercap ROOT``: write the masks the release lacks
+        (:func:`tho_plugins.datamodules.intercap_masks.prepare_masks`)."""
+        from .intercap_masks import prepare_masks
+
+        return prepare_masks(root, **options)

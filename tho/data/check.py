@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 log = logging.getLogger("tho.data")
 
 
@@ -100,6 +102,18 @@ def check_dataset(root: str | Path, dataset: str = "behave", **options: Any) -> 
     return check(str(root), **options)
 
 
+def prepare_dataset(root: str | Path, dataset: str, **options: Any) -> int:
+    """Write what a released ``dataset`` tree lacks (``tho data prepare DATASET ROOT``): the
+    datamodule plugin's ``prepare(root, **options)`` classmethod, returning an exit status."""
+    from tho import registry
+
+    entry = registry.get("datamodule", dataset)
+    prepare = getattr(entry.obj, "prepare", None)
+    if prepare is None:
+        raise ValueError(f"datamodule {dataset!r} has nothing to prepare (it has no prepare() method)")
+    return prepare(str(root), **options)
+
+
 def check_templates(report: DatasetReport, categories: set[str], root: str | Path) -> None:
     """Add a problem to ``report`` for every category whose template cannot be loaded."""
     from tho import registry
@@ -124,3 +138,56 @@ def log_summary(dataset: str, split: str, stats: list[SequenceStats]) -> None:
         log.info("%s %s: skipped frames: %s", dataset, split, ", ".join(f"{k} {v}" for k, v in sorted(skipped.items())))
     for s in errors:
         log.warning("%s %s: skipped sequence %s: %s", dataset, split, s.name, s.error)
+
+
+def decode(path: str, grayscale: bool = False):
+    """The pixels of the image at ``path`` (``[H, W]`` or ``[H, W, 3]`` uint8), fully decoded.
+
+    Pillow rather than OpenCV: ``cv2.imread`` returns a truncated JPEG with its missing rows
+    filled in and only a printed libjpeg warning, Pillow raises. ``ValueError`` names the file.
+    """
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            im.load()  # raises on a truncated or corrupt file
+            return np.asarray(im.convert("L" if grayscale else "RGB"))
+    except FileNotFoundError:
+        raise ValueError(f"{path}: file not found") from None
+    except (OSError, SyntaxError, ValueError) as exc:
+        raise ValueError(f"{path}: cannot be decoded ({exc}); replace or re-extract it") from None
+
+
+def spread(names: list, k: int) -> list:
+    """``k`` of ``names`` evenly spread, first and last included (all when ``k`` <= 0 or >= their
+    number): the sequences ``tho data check --sequences k`` loads."""
+    return [names[i] for i in _spread_index(len(names), k if k > 0 else -1)]
+
+
+def _spread_index(n: int, k: int) -> list[int]:
+    """``k`` evenly spread indices of ``range(n)`` (all when ``k`` < 0 or >= ``n``)."""
+    if k < 0 or k >= n:
+        return list(range(n))
+    return sorted({round(i * (n - 1) / max(k - 1, 1)) for i in range(k)}) if k else []
+
+
+def check_records(report: DatasetReport, records: list, images: int = 3) -> None:
+    """Decode ``images`` evenly spread frames of every record (``-1``: all), image and both
+    masks, as training reads them: a file that does not decode, an image of another size than
+    the record's ``image_size`` or a mask of another aspect ratio is a problem (training would
+    stop on it); an empty object mask is a warning (the frame has no object pixels)."""
+    for rec in records:
+        W, H = rec.image_size
+        for t in _spread_index(len(rec), images):
+            try:
+                img = decode(rec.image_paths[t])
+                if img.shape[:2] != (H, W):
+                    raise ValueError(f"{rec.image_paths[t]} is {img.shape[1]}x{img.shape[0]}, expected {W}x{H}")
+                for kind, path in (("human", rec.human_mask_paths[t]), ("object", rec.object_mask_paths[t])):
+                    mask = decode(path, grayscale=True)
+                    if mask.shape[0] * W != mask.shape[1] * H:
+                        raise ValueError(f"{kind} mask {path} is {mask.shape[1]}x{mask.shape[0]}, the image {W}x{H}")
+                    if kind == "object" and not (mask > 127).any():
+                        report.warnings.append(f"{rec.name} frame {rec.frame_ids[t]}: empty object mask {path}")
+            except ValueError as exc:
+                report.problems.append(f"{rec.name} frame {rec.frame_ids[t]}: {exc}")
