@@ -77,10 +77,13 @@ def test_layout_is_behave_30fps(world: Path) -> None:
         assert obj == cat and (spec["gender"] == "male") == (int(sub[3:]) <= 5)
         cfg = json.loads((world / "calibs" / date / "config" / "1" / "config.json").read_text())
         assert np.allclose(np.reshape(cfg["rotation"], (3, 3)), np.eye(3)) and np.allclose(cfg["translation"], 0)
+        for k in (0, 1, 2, 3):  # all four Kinects are calibrated, as in BEHAVE; only k1 is rendered
+            assert (world / "calibs" / date / "config" / str(k) / "config.json").is_file()
+            assert (world / "calibs" / "intrinsics" / str(k) / "calibration.json").is_file()
         ply = "chairwood_f2500.ply" if cat == "chairwood" else f"{cat}_f1000.ply"
         assert (world / "objects" / cat / ply).is_file()
         info = json.loads((world / "sequences" / name / "info.json").read_text())
-        assert info["cat"] == cat and info["gender"] == spec["gender"] and info["kinects"] == [1]
+        assert info["cat"] == cat and info["gender"] == spec["gender"] and info["kinects"] == [0, 1, 2, 3]
         assert (world / "sequences" / name / info["config"]).resolve() == (world / "calibs" / date / "config").resolve()
         frames = sorted(p.name for p in (world / "sequences" / name).iterdir() if p.is_dir())
         assert frames == [f"t{3 + k / 30:08.3f}" for k in range(8)] and frames[1] == "t0003.033"
@@ -228,3 +231,80 @@ def test_extra_view_and_user_template(tmp_path: Path, body_models) -> None:
     bm = body_models(out, spec["gender"])
     _check_masks(out, spec, 0, lambda v: (v - t) @ R, bm)
     _check_masks(out, spec, 1, lambda v: v, bm)
+
+
+# --------------------------------------------------------------------------- the BEHAVE toolkit
+def _toolkit_kinects(seq_dir: Path) -> dict:
+    """Read a sequence's cameras as the BEHAVE toolkit does (xiexh20/behave-dataset, transcribed):
+    ``SeqInfo`` joins ``config``/``intrinsic`` of info.json to the sequence folder and counts
+    ``len(kinects)`` Kinects numbered 0..n-1; ``load_kinect_poses`` reads ``config/{k}/config.json``
+    (local -> world ``p @ R.T + t``), ``load_kinect_poses_back`` inverts them as 4x4 matrices;
+    ``load_intrinsics`` reads ``{k}/calibration.json`` (``color``, ``depth``, ``color_to_depth``,
+    ``depth_to_color``) and ``{k}/pointcloud_table.npy``; ``project2color`` = cv2.projectPoints
+    with distortion ``opencv[4:]``."""
+    info = json.loads((seq_dir / "info.json").read_text())
+    config, intrinsic = seq_dir / info["config"], seq_dir / info["intrinsic"]
+    cams = {}
+    for k in range(len(info["kinects"])):
+        pose = json.loads((config / str(k) / "config.json").read_text())
+        M = np.eye(4)
+        M[:3, :3], M[:3, 3] = np.array(pose["rotation"]).reshape(3, 3), np.array(pose["translation"])
+        back = np.linalg.inv(M)
+        cal = json.loads((intrinsic / str(k) / "calibration.json").read_text())
+        c, d = cal["color"], cal["depth"]
+        for key in ("color_to_depth", "depth_to_color"):
+            assert np.array(cal[key]["rotation"]).reshape(3, 3).shape == (3, 3) and len(cal[key]["translation"]) == 3
+        table = np.load(intrinsic / str(k) / "pointcloud_table.npy")
+        assert table.shape == (d["height"], d["width"], 2) and len(d["opencv"]) >= 4
+        K = np.array([[c["fx"], 0, c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1.0]])
+        cams[k] = dict(world2local=(back[:3, :3], back[:3, 3]), K=K, dist=np.array(c["opencv"][4:]), size=(c["width"], c["height"]))
+    return cams
+
+
+def _toolkit_project(cam: dict, points: np.ndarray) -> np.ndarray:
+    R, t = cam["world2local"]
+    local = points @ R.T + t
+    return cv2.projectPoints(local[:, None], np.zeros(3), np.zeros(3), cam["K"], cam["dist"])[0].reshape(-1, 2), local[:, 2]
+
+
+def _object_vertices(world: Path, spec: dict) -> tuple[np.ndarray, str]:
+    """The first registered frame's object vertices (world frame) and that frame's folder."""
+    fit = np.load(world / "behave-30fps-params-v1" / spec["name"] / "object_fit_all.npz")
+    ply = next((world / "objects" / spec["category"]).glob("*.ply"))
+    v = np.asarray(trimesh.load(ply, process=False).vertices)
+    R = np_axis_angle_to_matrix(fit["angles"][:1])[0]
+    return v @ R.T + fit["trans"][0], str(fit["frame_times"][0])
+
+
+def test_the_behave_toolkit_reads_all_four_kinects(world: Path) -> None:
+    for spec in read_manifest(world)["sequences"]:
+        cams = _toolkit_kinects(world / "sequences" / spec["name"])
+        assert sorted(cams) == [0, 1, 2, 3]
+        R1, t1 = cams[1]["world2local"]
+        assert np.allclose(R1, np.eye(3)) and np.allclose(t1, 0)  # world = Kinect-1 colour camera
+        verts, _ = _object_vertices(world, spec)
+        centres = []
+        for k, cam in cams.items():
+            R, _ = cam["world2local"]
+            assert np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0
+            uv, z = _toolkit_project(cam, verts.mean(0, keepdims=True))
+            W, H = cam["size"]
+            assert z[0] > 0.5 and 0 <= uv[0, 0] < W and 0 <= uv[0, 1] < H, f"Kinect {k} does not see the object"
+            centres.append(-R.T @ cam["world2local"][1])  # the camera centre in the world
+        assert min(np.linalg.norm(a - b) for i, a in enumerate(centres) for b in centres[i + 1:]) > 1.0
+
+
+def test_the_behave_toolkit_projects_onto_a_rendered_side_view(tmp_path: Path) -> None:
+    out = generate_world(tmp_path / "w", sequences=1, frames=4, width=96, height=72, workers=1, views=(0, 1))
+    spec = read_manifest(out)["sequences"][0]
+    cams = _toolkit_kinects(out / "sequences" / spec["name"])
+    verts, frame = _object_vertices(out, spec)
+    for k in (0, 1):
+        full = load_mask(out / "sequences" / spec["name"] / frame / f"k{k}.obj_rend_full.png")
+        full = cv2.dilate(full.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        uv, _ = _toolkit_project(cams[k], verts)
+        px = np.round(uv).astype(int)
+        inside = (px[:, 0] >= 0) & (px[:, 0] < full.shape[1]) & (px[:, 1] >= 0) & (px[:, 1] < full.shape[0])
+        assert inside.mean() > 0.95
+        assert full[px[inside, 1], px[inside, 0]].mean() > 0.95, f"Kinect {k}: the object's vertices miss its mask"
+    assert not (out / "sequences" / spec["name"] / frame / "k2.color.jpg").exists()  # rendering stays on the views

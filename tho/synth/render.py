@@ -7,7 +7,8 @@ person and the object, and mild sensor noise and JPEG compression finish the fra
 come from the same z-buffer as the image, so they are exact, occlusions included.
 
 A date's cameras are fixed (as BEHAVE's Kinects are per capture day): Kinect 1 at 2-4 m from the
-capture area, slightly above it and looking down; Kinect 0 (optional) from the side. THO's world
+capture area, slightly above it and looking down; Kinects 0, 2 and 3 around it (calibrated
+always, as BEHAVE's four are; rendered when chosen as views). THO's world
 frame is the Kinect-1 colour camera.
 """
 
@@ -23,6 +24,7 @@ from .objects import ObjectShape, albedo
 
 # BEHAVE's Kinect-1 colour intrinsics at 2048 x 1536 (FORMATS.md), scaled to the render size
 KINECT_COLOR = {"fx": 979.784, "fy": 979.840, "cx": 1018.952, "cy": 779.486, "width": 2048, "height": 1536}
+KINECTS = (0, 1, 2, 3)  # BEHAVE's four Kinects; k1's colour camera is the world frame
 LIGHT_SCENE = np.array([0.35, 0.85, 0.4])  # towards the light, scene frame (y up)
 
 
@@ -64,20 +66,23 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.stack([right, down, fwd])
 
 
-def date_cameras(rng: np.random.Generator, width: int, height: int, views: tuple[int, ...]) -> dict[int, Camera]:
-    """The fixed cameras of one capture day: Kinect 1 in front of the capture area, others around."""
+def date_cameras(rng: np.random.Generator, width: int, height: int, side_rng: np.random.Generator) -> dict[int, Camera]:
+    """The four fixed Kinects of one capture day: Kinect 1 in front of the capture area, 0, 2 and 3
+    around it. ``rng`` places Kinect 1 (and the capture area), ``side_rng`` the others, so that a
+    world keeps its Kinect 1 and room whichever views are rendered."""
     K = kinect_intrinsics(width, height)
     target = np.array([rng.uniform(-0.1, 0.1), rng.uniform(0.65, 0.85), rng.uniform(-0.1, 0.1)])
     dist, h = rng.uniform(2.6, 3.3), rng.uniform(1.2, 1.6)
-    cams = {}
-    for k in sorted(set(views) | {1}):
-        # Kinect 1 straight in front; the others spread around the capture area
-        az = 0.0 if k == 1 else np.deg2rad({0: -65.0, 2: 65.0, 3: 150.0}.get(k, 40.0 * k)) + rng.uniform(-0.1, 0.1)
-        d = dist if k == 1 else rng.uniform(2.6, 3.3)
+    eye = target + np.array([0.0, 0.0, dist])
+    eye[1] = h
+    cams = {1: Camera(K, look_at(eye, target), eye, width, height)}
+    for k, deg in ((0, -65.0), (2, 65.0), (3, 150.0)):
+        az = np.deg2rad(deg) + side_rng.uniform(-0.1, 0.1)
+        d = side_rng.uniform(2.6, 3.3)
         eye = target + np.array([d * np.sin(az), 0.0, d * np.cos(az)])
-        eye[1] = h if k == 1 else rng.uniform(1.2, 1.7)
+        eye[1] = side_rng.uniform(1.2, 1.7)
         cams[k] = Camera(K, look_at(eye, target), eye, width, height)
-    return cams
+    return dict(sorted(cams.items()))
 
 
 # --------------------------------------------------------------------------- the room

@@ -23,7 +23,7 @@ from .body import vertex_parts
 from .gvhmr import gvhmr_results
 from .motion import Kinematics, plan_motion
 from .objects import ObjectShape
-from .render import Camera, Room, backdrop, body_colors, date_cameras, random_room, render_frame, sensor_noise
+from .render import KINECTS, Camera, Room, backdrop, body_colors, date_cameras, random_room, render_frame, sensor_noise
 
 FPS = 30
 FIRST_FRAME_TIME = 3.0  # BEHAVE's frame folders start at t0003.000
@@ -59,7 +59,7 @@ class RenderSettings:
 def date_setup(seed: int, date: str, settings: RenderSettings) -> tuple[dict[int, Camera], Room]:
     """The fixed cameras and the room of one capture day (a function of the seed and the date)."""
     rng = np.random.default_rng([seed, 7, int(date[-2:])])
-    cams = date_cameras(rng, settings.width, settings.height, settings.views)
+    cams = date_cameras(rng, settings.width, settings.height, np.random.default_rng([seed, 8, int(date[-2:])]))
     return cams, random_room(rng)
 
 
@@ -170,7 +170,7 @@ def write_sequence(root: Path, spec: SequenceSpec, settings: RenderSettings, sha
     date_cfg = f"../../calibs/{spec.date}/config"
     writer.save_json(seq_dir / "info.json", {
         "config": date_cfg, "intrinsic": "../../calibs/intrinsics", "cat": spec.category, "gender": spec.gender,
-        "kinects": list(settings.views), "empty": None, "beta": None,
+        "kinects": list(KINECTS), "empty": None, "beta": None,  # all four calibrated; `views` rendered
     })
 
     # 30 fps registrations, with the sequence's gaps

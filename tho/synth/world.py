@@ -5,11 +5,12 @@ read by the real ``behave`` datamodule unchanged, so the synthetic demo exercise
 of the real dataset. Layout under ``out`` (FORMATS.md)::
 
     body_models/smplh/SMPLH_{MALE,FEMALE,NEUTRAL}.npz    procedural body, real SMPL-H file format
-    calibs/intrinsics/{k}/calibration.json                 key "color": fx, fy, cx, cy, width, height, opencv
-    calibs/DateXX/config/{k}/config.json                   rotation (9, row-major), translation (3)
+    calibs/intrinsics/{k}/calibration.json                 k = 0..3: "color" (fx, fy, cx, cy, width, height, opencv), "depth", ...
+    calibs/intrinsics/{k}/pointcloud_table.npy             the depth camera's rays (the BEHAVE toolkit loads them)
+    calibs/DateXX/config/{k}/config.json                   k = 0..3: rotation (9, row-major), translation (3)
     objects/<cat>/<cat>_f1000.ply                          centred templates (chairwood: _f2500)
-    sequences/DateXX_SubYY_<cat>_<action>/info.json
-    sequences/<seq>/t0003.000/k1.color.jpg, k1.person_mask.png, k1.obj_rend_mask.png, k1.obj_rend_full.png
+    sequences/DateXX_SubYY_<cat>_<action>/info.json        "kinects": [0, 1, 2, 3] (all calibrated; the chosen views rendered)
+    sequences/<seq>/t0003.000/k1.color.jpg, k1.person_mask.png, k1.obj_rend_mask.png, k1.obj_rend_full.png  (per view)
     behave-30fps-params-v1/<seq>/smpl_fit_all.npz, object_fit_all.npz
     gvhmr/<seq>/hmr4d_results.pt
     split.json                                             {"train": [...], "test": [...]}: test = Date03
@@ -50,14 +51,14 @@ from tho.body_model import GENDERS
 from . import writer
 from .body import model_file
 from .objects import ObjectShape, object_shapes
+from .render import KINECTS, kinect_intrinsics
 from .sequence import RenderSettings, SequenceSpec, date_setup, release_body_models, write_sequence
 
-GENERATOR_VERSION = 2  # 2: OpenCV pixel centres (integer coordinates)
+GENERATOR_VERSION = 3  # 2: OpenCV pixel centres (integer coordinates); 3: all four Kinects calibrated
 MANIFEST = "synth_manifest.json"
 DATES = ("Date01", "Date03", "Date02")  # cycled: train, test, train
 TEST_DATES = ("Date03",)
 MALE_SUBJECTS, FEMALE_SUBJECTS = (1, 2, 3, 4, 5), (6, 7, 8)
-KINECTS = (0, 1, 2, 3)
 
 
 def subject_gender(subject: int) -> str:
@@ -137,30 +138,54 @@ def _write_static(tmp: Path, shapes: dict[str, ObjectShape], specs: list[Sequenc
         d.mkdir(parents=True)
         writer.save_ply(d / shape.file_name, shape.verts, shape.faces)
         stored[name] = shape.verts.astype(np.float32)  # PLY stores float32 coordinates
-    K = date_setup(settings.seed, specs[0].date, settings)[0][1].K  # every Kinect shares it
-    fx, fy, cx, cy = (float(x) for x in (K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
-    color = {
-        "fx": fx, "fy": fy, "cx": cx, "cy": cy, "width": settings.width, "height": settings.height,
-        "opencv": [fx, fy, cx, cy] + [0.0] * 8,  # distortion = opencv[4:]: none
-    }
-    for k in settings.views:
+    _write_calibration(tmp, specs, settings)
+    train = sorted(s.name for s in specs if s.date not in TEST_DATES)
+    test = sorted(s.name for s in specs if s.date in TEST_DATES)
+    writer.save_json(tmp / "split.json", {"train": train, "test": test})
+    return stored
+
+
+DEPTH_SUBSAMPLE = 4  # the (unrendered) depth camera: the colour camera at a quarter of its resolution
+
+
+def _write_calibration(tmp: Path, specs: list[SequenceSpec], settings: RenderSettings) -> None:
+    """All four Kinects' calibration, as BEHAVE ships it, whichever views are rendered.
+
+    ``intrinsics/{k}/calibration.json`` holds the colour camera (``opencv`` = fx, fy, cx, cy, then
+    8 distortion coefficients: none), a depth camera and the colour <-> depth transforms that the
+    BEHAVE toolkit's ``KinectCalib`` reads, and ``pointcloud_table.npy`` the depth camera's rays
+    ``[H_d, W_d, 2]`` (x/z, y/z per pixel), as ``load_intrinsics`` loads it. The world has no depth
+    images, so the depth camera is the colour camera at a quarter resolution (identity transform).
+    ``<Date>/config/{k}/config.json``: local -> world (= Kinect-1 colour camera) ``p @ R.T + t``.
+    """
+    def camera(K: np.ndarray, width: int, height: int) -> dict:
+        fx, fy, cx, cy = (float(x) for x in (K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
+        return {"fx": fx, "fy": fy, "cx": cx, "cy": cy, "width": width, "height": height,
+                "opencv": [fx, fy, cx, cy] + [0.0] * 8}
+
+    K = kinect_intrinsics(settings.width, settings.height)  # every Kinect shares it
+    wd, hd = max(settings.width // DEPTH_SUBSAMPLE, 1), max(settings.height // DEPTH_SUBSAMPLE, 1)
+    Kd = np.diag([wd / settings.width, hd / settings.height, 1.0]) @ K
+    u, v = np.meshgrid(np.arange(wd), np.arange(hd))
+    table = np.stack([(u - Kd[0, 2]) / Kd[0, 0], (v - Kd[1, 2]) / Kd[1, 1]], axis=-1).astype(np.float32)
+    identity = {"rotation": [float(x) for x in np.eye(3).reshape(-1)], "translation": [0.0, 0.0, 0.0]}
+    calibration = {"color": camera(K, settings.width, settings.height), "depth": camera(Kd, wd, hd),
+                   "color_to_depth": identity, "depth_to_color": identity}
+    for k in KINECTS:
         d = tmp / "calibs" / "intrinsics" / str(k)
         d.mkdir(parents=True)
-        writer.save_json(d / "calibration.json", {"color": color})
+        writer.save_json(d / "calibration.json", calibration)
+        writer.save_npy(d / "pointcloud_table.npy", table)
     for date in sorted({s.date for s in specs}):
         cams, _ = date_setup(settings.seed, date, settings)
         c1 = cams[1]
-        for k in settings.views:
+        for k in KINECTS:
             # local -> world (= Kinect-1 colour camera): p_world = R p_local + t
             R = c1.R @ cams[k].R.T
             t = c1.R @ (cams[k].C - c1.C)
             d = tmp / "calibs" / date / "config" / str(k)
             d.mkdir(parents=True)
             writer.save_json(d / "config.json", {"rotation": [float(x) for x in R.reshape(-1)], "translation": [float(x) for x in t]})
-    train = sorted(s.name for s in specs if s.date not in TEST_DATES)
-    test = sorted(s.name for s in specs if s.date in TEST_DATES)
-    writer.save_json(tmp / "split.json", {"train": train, "test": test})
-    return stored
 
 
 def _job(args: tuple) -> dict:

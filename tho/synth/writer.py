@@ -42,6 +42,12 @@ def save_npz(path: Path, arrays: dict[str, Any], *, compress: bool = True) -> No
     path.write_bytes(npz_bytes(arrays, compress=compress))
 
 
+def save_npy(path: Path, array: np.ndarray) -> None:
+    """A ``.npy`` file (the format has no timestamp: deterministic as it is)."""
+    with open(path, "wb") as fh:
+        np.lib.format.write_array(fh, np.ascontiguousarray(array), allow_pickle=False)
+
+
 def save_json(path: Path, obj: Any) -> None:
     path.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
 
