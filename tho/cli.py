@@ -83,9 +83,11 @@ def build_parser() -> argparse.ArgumentParser:
                          "and print what is missing or inconsistent; non-zero exit when unusable.")
     pc.add_argument("root")
     pc.add_argument("--dataset", choices=["behave", "intercap"], required=True)
-    pc.add_argument("--split", default=None, help="split file to check against (optional)")
-    pc.add_argument("--body-models", default="", metavar="DIR", help="body model folder (smplx/ for InterCap, "
-                    "smplh/ for BEHAVE views other than 1): the ground truth is then loaded exactly as training does")
+    pc.add_argument("--split", default=None, help="split file to check against (optional; default: $THO_BEHAVE_SPLIT "
+                    "as the recipes read it, else ROOT/split.json if present, else the split is not checked)")
+    pc.add_argument("--body-models", default=None, metavar="DIR", help="body model folder (smplh/ for BEHAVE, smplx/ "
+                    "for InterCap; default: $THO_BODY_MODELS as the recipes read it, else ROOT/body_models or "
+                    "data/body_models if present): every gender's file is loaded, then the ground truth as training does")
     pc.add_argument("--images", type=int, default=3, metavar="N",
                     help="frames per sequence whose image and masks are decoded (default 3: first, middle, last)")
     pc.add_argument("--all-images", action="store_true", help="decode every frame's image and masks")
@@ -308,12 +310,12 @@ def cmd_data(args) -> int:
 
         return prepare_dataset(args.root, args.dataset, body_models=args.body_models, human_masks=args.human_masks,
                                camera=args.camera, sequences=args.sequence, force=args.force)
-    from .data.check import check_dataset
+    from .data.check_assets import check_tree
 
-    keys = {"split": args.split} if args.split else {}
-    keys.update(body_models=args.body_models, ground_truth=not args.no_ground_truth,
-                images=-1 if args.all_images else args.images, sequences=args.sequences)
-    report = check_dataset(Path(args.root), args.dataset, **keys)
+    report, lines = check_tree(Path(args.root), args.dataset, split=args.split, body_models=args.body_models,
+                               ground_truth=not args.no_ground_truth, images=-1 if args.all_images else args.images,
+                               sequences=args.sequences)
+    print("\n".join(lines))
     print(report.format())
     return report.exit_code
 

@@ -228,7 +228,11 @@ def load_model_file(path: str | os.PathLike) -> dict[str, Any]:
     suffix = path.suffix.lower()
     if suffix == ".npz":
         out = {}
-        with np.load(path, allow_pickle=False) as data:
+        try:
+            data = np.load(path, allow_pickle=False)
+        except (ValueError, OSError, EOFError) as exc:  # not a zip of arrays (a truncated download, ...)
+            raise ValueError(f"{path}: not a readable body-model .npz file ({exc})") from exc
+        with data:
             for k in data.files:
                 try:
                     out[k] = data[k]

@@ -102,6 +102,10 @@ def _read_json(path: Path, what: str) -> dict:
         raise ValueError(f"{what} {path} is not valid JSON: {exc}") from None
 
 
+class _NoSplit(Exception):
+    """``check`` without a split file (``split=""``)."""
+
+
 class BehaveReader:
     """Reads a BEHAVE-layout tree into :class:`SequenceRecord` s (also used by ``synthetic``)."""
 
@@ -401,12 +405,16 @@ class BehaveReader:
                 report.problems.append(str(exc))
             report.sequences.append(st)
         try:
+            if not self.cfg.split:  # no split file given: nothing to check it against
+                raise _NoSplit
             spl = read_split(self.path(self.cfg.split))
             listed = set(spl.test) | set(spl.train or ())
             unknown = sorted(listed - set(names))
             if unknown:
                 msg = f"split file lists {len(unknown)} sequences without a folder, e.g. {unknown[0]}"
                 (report.problems if self.cfg.missing_sequences == "error" else report.warnings).append(msg)
+        except _NoSplit:
+            pass
         except (FileNotFoundError, ValueError) as exc:
             report.problems.append(str(exc))
         check_templates(report, categories, self.root)
@@ -418,6 +426,7 @@ class BehaveDataModule(THODataModule):
     """BEHAVE (30 fps annotations, one Kinect view; VisTracker's split)."""
 
     reader_class = BehaveReader
+    annotation_body_model = ("smplh", ("male", "female"))  # the annotations' body model (tho data check loads it)
 
     def __init__(self, cfg: BehaveConfig, *, body_model_cfg, seed: int = 0):
         super().__init__(cfg, body_model_cfg=body_model_cfg, seed=seed)

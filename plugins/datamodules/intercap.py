@@ -465,6 +465,8 @@ class InterCapReader:
 class InterCapDataModule(THODataModule):
     """InterCap (SMPL-X ground truth, one camera; test subjects 09 and 10)."""
 
+    annotation_body_model = ("smplx", ("male", "female", "neutral"))  # the annotations' body model (tho data check loads it)
+
     def __init__(self, cfg: InterCapConfig, *, body_model_cfg, seed: int = 0):
         super().__init__(cfg, body_model_cfg=body_model_cfg, seed=seed)
         self.stats: dict[str, list[SequenceStats]] = {}
