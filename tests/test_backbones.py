@@ -227,3 +227,85 @@ def test_standin_vit_features_depend_on_the_image_and_frozen_mode():
     assert not vit.training
     a, b = torch.rand(1, 3, 16, 16), torch.rand(1, 3, 16, 16)
     assert not torch.allclose(vit(a), vit(b))
+
+
+def _hf_folder(model, path, edit=None):
+    """``model`` saved as a transformers folder, its tensors passed through ``edit`` first."""
+    from safetensors.torch import load_file, save_file
+
+    model.save_pretrained(path)
+    sd = load_file(str(path / "model.safetensors"))
+    if edit is not None:
+        sd = edit(sd)
+    save_file({k: v.contiguous() for k, v in sd.items()}, str(path / "model.safetensors"))
+    return path
+
+
+def test_dinov3_transformers_folder_loads_strictly(tiny_variants, tmp_path):
+    """A partial or extended folder is refused with the key names (from_pretrained would only log
+    them and leave layer 1 random and the final norm at ones)."""
+    model = _random_reference("vits16")
+    rgb = torch.rand(1, 3, 32, 32)
+
+    def load(name, edit):
+        return DINOv3Backbone(DINOv3Config(checkpoint=str(_hf_folder(model, tmp_path / name, edit)), variant="vits16"))
+
+    partial = lambda sd: {k: v for k, v in sd.items() if ".1." not in k and k != "norm.weight"}  # noqa: E731
+    with pytest.raises(ValueError, match=r"missing keys: .*layer\.1\..*") as err:
+        load("partial", partial)
+    assert "norm.weight" in str(err.value) and "transformers folder" in str(err.value)
+    dim = TINY["vits16"].hidden_size
+    key_bias = lambda value: lambda sd: {**sd, **{k.replace("k_proj.weight", "k_proj.bias"): torch.full((dim,), value) for k in sd if k.endswith("k_proj.weight")}}  # noqa: E731
+    with pytest.raises(ValueError, match=r"k_proj\.bias is non-zero"):
+        load("key_bias", key_bias(0.5))
+    # a zero key bias changes nothing: dropped, and the tokens are still the reference ones
+    torch.testing.assert_close(load("zero_bias", key_bias(0.0))(rgb), _reference_features(model, rgb), atol=1e-4, rtol=1e-4)
+    with pytest.raises(ValueError, match=r"unexpected keys: extra\.weight"):
+        load("extra", lambda sd: {**sd, "extra.weight": torch.zeros(3)})
+    with pytest.raises(ValueError, match=r"mismatched keys: norm\.bias \(3,\) \(expected \(64,\)\)"):
+        load("shape", lambda sd: {**sd, "norm.bias": torch.zeros(3)})
+
+
+def test_dinov3_timm_and_original_files_load_strictly(tiny_variants, tmp_path):
+    from safetensors.torch import save_file
+
+    model = _random_reference("vits16")
+    sd = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    timm = _to_timm(sd, 2, False)
+    timm["norm.weight"] = torch.ones(3)
+    save_file(timm, str(tmp_path / "timm.safetensors"))
+    with pytest.raises(ValueError, match=r"mismatched keys: norm\.weight"):
+        DINOv3Backbone(DINOv3Config(checkpoint=str(tmp_path / "timm.safetensors"), variant="vits16"))
+    original = _to_original(sd, 2, False)
+    del original["blocks.1.ls2.gamma"]
+    torch.save(original, tmp_path / "orig.pth")
+    with pytest.raises(ValueError, match=r"missing keys: .*layer\.1\.layer_scale2\.lambda1"):
+        DINOv3Backbone(DINOv3Config(checkpoint=str(tmp_path / "orig.pth"), variant="vits16"))
+
+
+def test_dinov3_normalisation_follows_the_checkpoint(tiny_variants, tmp_path):
+    import json
+
+    model = _random_reference("vits16")
+    rgb = torch.rand(1, 3, 32, 32)
+    sat = _hf_folder(model, tmp_path / "dinov3-vits16-pretrain-sat493m")
+    pre = {"image_mean": [0.430, 0.411, 0.296], "image_std": [0.213, 0.156, 0.143]}
+    (sat / "preprocessor_config.json").write_text(json.dumps(pre))
+    backbone = DINOv3Backbone(DINOv3Config(checkpoint=str(sat), variant="vits16"))
+    assert backbone.normalization == "sat493m"
+    mean, std = torch.tensor(pre["image_mean"]).view(1, 3, 1, 1), torch.tensor(pre["image_std"]).view(1, 3, 1, 1)
+    with torch.no_grad():
+        ref = model(pixel_values=(rgb - mean) / std).last_hidden_state[:, 5:].transpose(1, 2).reshape(1, -1, 2, 2)
+    torch.testing.assert_close(backbone(rgb), ref, atol=1e-4, rtol=1e-4)
+    with pytest.raises(ValueError, match="pretrained with the sat493m normalisation"):
+        DINOv3Backbone(DINOv3Config(checkpoint=str(sat), variant="vits16", normalization="imagenet"))
+    # Meta's file names say it too
+    torch.save(_to_original(model.state_dict(), 2, False), tmp_path / "dinov3_vits16_pretrain_sat493m-0000.pth")
+    with pytest.raises(ValueError, match="set it to sat493m or auto"):
+        DINOv3Backbone(DINOv3Config(checkpoint=str(tmp_path / "dinov3_vits16_pretrain_sat493m-0000.pth"),
+                                    variant="vits16", normalization="imagenet"))
+    (sat / "preprocessor_config.json").write_text(json.dumps({"image_mean": [0.5] * 3, "image_std": [0.5] * 3}))
+    with pytest.raises(ValueError, match="neither DINOv3's web-image"):
+        DINOv3Backbone(DINOv3Config(checkpoint=str(sat), variant="vits16"))
+    web = _hf_folder(model, tmp_path / "web")
+    assert DINOv3Backbone(DINOv3Config(checkpoint=str(web), variant="vits16")).normalization == "imagenet"

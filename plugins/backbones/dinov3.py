@@ -1,9 +1,15 @@
 """The paper's backbone: a frozen DINOv3 ViT-L/16 giving a dense patch-feature map (Sec. 3.2).
 
 DINOv3 ViT-L/16: 24 layers, 1024 wide, 16 heads, patch 16, 1 CLS + 4 register tokens before the
-patch tokens, 2-D RoPE over patch coordinates (so any image side that is a multiple of 16 works),
-ImageNet mean/std input normalisation. The model is transformers' ``DINOv3ViTModel``; the
-weights come from a local path in any of the three published layouts (:mod:`.dinov3_weights`).
+patch tokens, 2-D RoPE over patch coordinates (so any image side that is a multiple of 16 works).
+The model is transformers' ``DINOv3ViTModel``; the weights come from a local path in any of the
+three published layouts (:mod:`.dinov3_weights`), loaded strictly.
+
+Input normalisation (``normalization``): ``auto`` applies the one the checkpoint was pretrained
+with (ImageNet mean / std for the web-image LVD-1689M models, the paper's; SAT-493M's own for the
+satellite models), read from the folder's ``preprocessor_config.json`` or the release's file name,
+ImageNet when neither says. ``imagenet`` or ``sat493m`` states it; a checkpoint known to use the
+other one is then refused (its features would be those of wrongly normalised images).
 
 The backbone is frozen: its parameters never require gradients, it stays in eval mode whatever
 ``train()`` is called with, and it runs under ``no_grad``. Its weights are left out of the
@@ -22,10 +28,9 @@ from torch import nn
 from tho.nn import tokens_as_map
 from tho.registry import register
 
-from .dinov3_weights import VARIANTS, hf_config, load_dinov3
+from .dinov3_weights import NORMALIZATIONS, VARIANTS, checkpoint_normalization, hf_config, load_dinov3
 
-IMAGENET_MEAN = (0.485, 0.456, 0.406)
-IMAGENET_STD = (0.229, 0.224, 0.225)
+IMAGENET_MEAN, IMAGENET_STD = NORMALIZATIONS["imagenet"]
 _DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
 
 
@@ -35,6 +40,24 @@ class DINOv3Config:
     variant: Literal["vits16", "vits16plus", "vitb16", "vitl16", "vith16plus"] = "vitl16"
     random_init: bool = False  # no weights, same speed: for benchmarks only
     precision: Literal["fp32", "bf16", "fp16"] = "fp32"  # ViT compute dtype, also that of the features
+    normalization: Literal["auto", "imagenet", "sat493m"] = "auto"  # input mean / std (see the module doc)
+
+
+def resolve_normalization(cfg: DINOv3Config) -> str:
+    """The normalisation to apply: the checkpoint's own (``auto``), or the stated one when the
+    checkpoint does not contradict it."""
+    found = None if cfg.random_init or not cfg.checkpoint else checkpoint_normalization(cfg.checkpoint)
+    if cfg.normalization == "auto":
+        return found or "imagenet"
+    if cfg.normalization not in NORMALIZATIONS:
+        raise ValueError(f"model.backbone.normalization must be auto or one of {sorted(NORMALIZATIONS)}, got {cfg.normalization!r}")
+    if found is not None and found != cfg.normalization:
+        raise ValueError(
+            f"model.backbone.checkpoint {cfg.checkpoint} was pretrained with the {found} normalisation "
+            f"(mean {NORMALIZATIONS[found][0]}), but model.backbone.normalization={cfg.normalization}; "
+            f"set it to {found} or auto, or use the web-image (lvd1689m) weights"
+        )
+    return cfg.normalization
 
 
 @register("backbone", "dinov3", config=DINOv3Config)
@@ -49,6 +72,7 @@ class DINOv3Backbone(nn.Module):
         super().__init__()
         if cfg.variant not in VARIANTS:
             raise ValueError(f"model.backbone.variant must be one of {sorted(VARIANTS)}, got {cfg.variant!r}")
+        self.normalization = resolve_normalization(cfg)  # before the (slow) weights
         if cfg.random_init:
             from transformers import DINOv3ViTModel
 
@@ -59,8 +83,9 @@ class DINOv3Backbone(nn.Module):
         self.vit = vit.to(self.dtype).eval().requires_grad_(False)
         self.out_channels = int(vit.config.hidden_size)
         self.num_prefix_tokens = 1 + int(vit.config.num_register_tokens)
-        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+        mean, std = NORMALIZATIONS[self.normalization]
+        self.register_buffer("mean", torch.tensor(mean).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(std).view(1, 3, 1, 1), persistent=False)
         self._weight_names = list(self.vit.state_dict())
         self.vit.register_state_dict_post_hook(self._drop_weights)
         self.vit.register_load_state_dict_pre_hook(self._keep_weights)

@@ -3,8 +3,10 @@
 DINOv3 weights are gated (DINOv3 License) and never downloaded here: the user gives a local path
 to one of
 
-- a transformers model folder (``config.json`` + ``model.safetensors``), e.g. the Hugging Face
-  model ``facebook/dinov3-vitl16-pretrain-lvd1689m``: loaded with ``from_pretrained``;
+- a transformers model folder (``config.json`` + ``model.safetensors``, or its shards), e.g. the
+  Hugging Face model ``facebook/dinov3-vitl16-pretrain-lvd1689m``: the model is built from
+  ``config.json`` and the tensors are loaded here (not with ``from_pretrained``, which only logs
+  missing and unexpected keys);
 - a timm checkpoint file of ``vit_large_patch16_dinov3`` (``model.safetensors`` or
   ``pytorch_model.bin`` of ``timm/vit_large_patch16_dinov3.lvd1689m``);
 - the original ``.pth`` of Meta's release (``dinov3_vitl16_pretrain_lvd1689m-8aa4cbdd.pth``).
@@ -13,6 +15,14 @@ The timm and original state dicts are renamed onto ``transformers.DINOv3ViTModel
 ``qkv`` split into q/k/v, layer-scale and MLP names, register tokens); the key bias of the
 original attention is masked to zero in the released checkpoints (``bias_mask``), which is why
 the transformers model has no key bias.
+
+Every path loads strictly: a missing, unexpected or differently shaped tensor is an error that
+names the keys (a zero key bias is dropped, a non-zero one refused).
+
+Input normalisation depends on the pretraining data: the web-image (LVD-1689M) models take
+ImageNet's mean / std, the satellite (SAT-493M) models their own (Meta's DINOv3 README, the
+``make_transform`` for SAT-493M). :func:`checkpoint_normalization` reads which one a checkpoint
+was trained with, from a folder's ``preprocessor_config.json`` or from the release's file name.
 """
 
 from __future__ import annotations
@@ -76,6 +86,44 @@ def hf_config(variant: str) -> Any:
         value_bias=True,
         attn_implementation="sdpa",
     )
+
+
+NORMALIZATIONS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "imagenet": ((0.485, 0.456, 0.406), (0.229, 0.224, 0.225)),  # LVD-1689M (web images)
+    "sat493m": ((0.430, 0.411, 0.296), (0.213, 0.156, 0.143)),  # SAT-493M (satellite images)
+}
+
+
+def checkpoint_normalization(checkpoint: str) -> str | None:
+    """The input normalisation ``checkpoint`` was pretrained with (a key of :data:`NORMALIZATIONS`),
+    or ``None`` when nothing about it says.
+
+    A transformers folder's ``preprocessor_config.json`` (``image_mean`` / ``image_std``) decides;
+    otherwise the name of the release (``...lvd1689m...``, ``...sat493m...``) anywhere in the path.
+    Statistics that match neither are an error: THO applies only these two.
+    """
+    import json
+
+    pre = os.path.join(checkpoint, "preprocessor_config.json") if os.path.isdir(checkpoint) else ""
+    if pre and os.path.isfile(pre):
+        data = json.loads(open(pre).read())
+        mean, std = data.get("image_mean"), data.get("image_std")
+        if mean is not None and std is not None:
+            for name, (m, s) in NORMALIZATIONS.items():
+                if all(abs(a - b) < 2e-3 for a, b in zip(list(mean) + list(std), m + s)):
+                    return name
+            raise ValueError(
+                f"{pre}: image_mean {mean} / image_std {std} are neither DINOv3's web-image (ImageNet) nor "
+                f"its satellite (SAT-493M) normalisation; THO applies only those ({sorted(NORMALIZATIONS)})"
+            )
+    name = os.path.basename(os.path.normpath(checkpoint)).lower()
+    parent = os.path.basename(os.path.dirname(os.path.normpath(checkpoint))).lower()
+    for text in (name, parent):
+        if "sat493m" in text:
+            return "sat493m"
+        if "lvd1689m" in text:
+            return "imagenet"
+    return None
 
 
 # --------------------------------------------------------------------------- reading files
@@ -232,19 +280,7 @@ def load_dinov3(checkpoint: str, variant: str) -> Any:
         what = f"{checkpoint!r} does not exist" if checkpoint else "no checkpoint is set"
         raise FileNotFoundError(f"DINOv3 backbone: {what} (model.backbone.checkpoint). {WHERE_TO_GET}")
     if os.path.isdir(checkpoint):
-        if not os.path.isfile(os.path.join(checkpoint, "config.json")):
-            raise FileNotFoundError(
-                f"DINOv3 backbone: {checkpoint} is a folder without config.json; expected a "
-                f"transformers model folder (config.json + model.safetensors). {WHERE_TO_GET}"
-            )
-        model = DINOv3ViTModel.from_pretrained(checkpoint, local_files_only=True, attn_implementation="sdpa")
-        c, v = model.config, VARIANTS[variant]
-        if (c.hidden_size, c.num_hidden_layers) != (v.hidden_size, v.layers):
-            raise ValueError(
-                f"{checkpoint}/config.json: hidden_size {c.hidden_size}, {c.num_hidden_layers} layers, "
-                f"but model.backbone.variant={variant!r} expects {v.hidden_size} and {v.layers}"
-            )
-        return model.eval()
+        return _load_folder(checkpoint, variant)
     sd = read_state_dict(checkpoint)
     layout = checkpoint_layout(sd, checkpoint)
     _check_variant(sd, layout, variant, checkpoint)
@@ -260,11 +296,93 @@ def load_dinov3(checkpoint: str, variant: str) -> Any:
     elif layout == "timm":
         mapped = timm_to_hf(sd, layer, checkpoint)
     else:
-        mapped = {re.sub(r"^(model\.)?layer\.", layer, k): v for k, v in sd.items()}
-    missing, unexpected = model.load_state_dict(mapped, strict=False)
-    if missing or unexpected:
-        raise ValueError(
-            f"{checkpoint} ({layout} layout): after renaming, missing keys {missing[:6]}, "
-            f"unexpected keys {unexpected[:6]}"
+        mapped = hf_keys(sd, layer, model.config, checkpoint)
+    load_strict(model, mapped, f"{checkpoint} ({layout} layout)")
+    return model.eval()
+
+
+def hf_keys(sd: dict[str, torch.Tensor], layer: str, config: Any, path: str) -> dict[str, torch.Tensor]:
+    """A transformers-layout state dict onto this transformers version's block prefix; a key bias
+    the model does not have is dropped when it is zero (no effect) and refused otherwise."""
+    out = {}
+    for k, v in sd.items():
+        if k.endswith("attention.k_proj.bias") and not getattr(config, "key_bias", False):
+            if v.abs().max() > 0:
+                raise ValueError(
+                    f"{path}: {k} is non-zero, but the model has no key bias (config key_bias=false); "
+                    "these are not the released DINOv3 weights, or config.json does not match them"
+                )
+            continue
+        out[re.sub(r"^(model\.)?layer\.", layer, k)] = v
+    return out
+
+
+def load_strict(model: torch.nn.Module, sd: dict[str, torch.Tensor], where: str) -> None:
+    """Load ``sd`` into ``model``, refusing missing, unexpected and mismatched keys by name
+    (transformers' ``from_pretrained`` only logs them, and ``strict=False`` skips them)."""
+    own = model.state_dict()
+    missing = [k for k in own if k not in sd]
+    unexpected = [k for k in sd if k not in own]
+    mismatched = [f"{k} {tuple(sd[k].shape)} (expected {tuple(v.shape)})" for k, v in own.items() if k in sd and sd[k].shape != v.shape]
+    problems = []
+    for what, keys in (("missing", missing), ("unexpected", unexpected), ("mismatched", mismatched)):
+        if keys:
+            problems.append(f"{len(keys)} {what} keys: {_summary(keys)}")
+    if problems:
+        raise ValueError(f"{where}: the weights do not fit DINOv3ViTModel; " + "; ".join(problems))
+    model.load_state_dict(sd, strict=True)
+
+
+def _summary(keys: list[str], most: int = 12) -> str:
+    """Key names with each whole block folded (``layer.23.* (16 keys)``), so that a missing block
+    and a missing final norm both show."""
+    groups: dict[str, list[str]] = {}
+    for k in keys:
+        m = re.match(r"^(.*?layer\.\d+)\.", k)
+        groups.setdefault(m.group(1) if m else k, []).append(k)
+    parts = [g if len(v) == 1 and v[0] == g else (v[0] if len(v) == 1 else f"{g}.* ({len(v)} keys)") for g, v in groups.items()]
+    return ", ".join(parts[:most]) + (f" ... ({len(parts) - most} more)" if len(parts) > most else "")
+
+
+def _read_folder(folder: str) -> dict[str, torch.Tensor]:
+    """The tensors of a transformers model folder (one or sharded safetensors, or a torch .bin)."""
+    index = os.path.join(folder, "model.safetensors.index.json")
+    if os.path.isfile(index):
+        import json
+
+        from safetensors.torch import load_file
+
+        shards = sorted(set(json.loads(open(index).read())["weight_map"].values()))
+        sd: dict[str, torch.Tensor] = {}
+        for shard in shards:
+            sd.update(load_file(os.path.join(folder, shard)))
+        return sd
+    for name in ("model.safetensors", "pytorch_model.bin"):
+        if os.path.isfile(os.path.join(folder, name)):
+            return read_state_dict(os.path.join(folder, name))
+    raise FileNotFoundError(
+        f"DINOv3 backbone: {folder} has config.json but no model.safetensors (nor shards, nor "
+        f"pytorch_model.bin). {WHERE_TO_GET}"
+    )
+
+
+def _load_folder(folder: str, variant: str) -> Any:
+    """A transformers model folder, built from its config.json and loaded strictly."""
+    from transformers import DINOv3ViTConfig, DINOv3ViTModel
+
+    if not os.path.isfile(os.path.join(folder, "config.json")):
+        raise FileNotFoundError(
+            f"DINOv3 backbone: {folder} is a folder without config.json; expected a "
+            f"transformers model folder (config.json + model.safetensors). {WHERE_TO_GET}"
         )
+    config = DINOv3ViTConfig.from_pretrained(folder, local_files_only=True, attn_implementation="sdpa")
+    v = VARIANTS[variant]
+    if (config.hidden_size, config.num_hidden_layers) != (v.hidden_size, v.layers):
+        raise ValueError(
+            f"{folder}/config.json: hidden_size {config.hidden_size}, {config.num_hidden_layers} layers, "
+            f"but model.backbone.variant={variant!r} expects {v.hidden_size} and {v.layers}"
+        )
+    model = DINOv3ViTModel(config)
+    layer = "model.layer." if any(k.startswith("model.layer.") for k in model.state_dict()) else "layer."
+    load_strict(model, hf_keys(_read_folder(folder), layer, config, folder), f"{folder} (transformers folder)")
     return model.eval()
