@@ -191,13 +191,16 @@ def test_check_loads_ground_truth_and_decodes_images(prepared, body_dir, tmp_pat
     report = check_dataset(root, "intercap", images=-1, **overrides)
     assert report.exit_code == 1 and any("00003.jpg" in p and "decoded" in p for p in report.problems)
     # fits that training cannot load make the tree unusable (it used to say OK: no ground truth read)
+    shutil.copy(root / "RGBD_Images/01/03/Seg_0/Frames_Cam1/color/00000.jpg", jpg)
     res = root / "Res/01/03/Seg_0/res_1.pkl"
     frames = pickle.loads(res.read_bytes())
-    for d in frames:
-        d["body_pose"] = d["body_pose"][:, :60]
-    res.write_bytes(pickle.dumps(frames))
+    res.write_bytes(pickle.dumps([{**d, "betas": d["betas"][:, :8]} for d in frames]))  # only the ground truth sees it
     report = check_dataset(root, "intercap", **overrides)
-    assert report.exit_code == 1 and any("body_pose" in p for p in report.problems)
+    assert report.exit_code == 1 and any("'betas' has 8 values" in p for p in report.problems)
+    assert check_dataset(root, "intercap", ground_truth=False, **overrides).exit_code == 0
+    res.write_bytes(pickle.dumps([{**d, "body_pose": d["body_pose"][:, :60]} for d in frames]))
+    report = check_dataset(root, "intercap", ground_truth=False, **overrides)
+    assert report.exit_code == 1 and any("'body_pose' has shape (1, 60) per frame" in p for p in report.problems)
 
 
 def test_behave_check_loads_ground_truth_and_decodes_images(tmp_path):
