@@ -15,8 +15,8 @@ Both are written where the reader looks, ``Frames_Cam<c>/mask/<frame>_{human,obj
 (0 / 255). A sequence's masks are rendered into ``Frames_Cam<c>/.mask-partial/`` and moved into
 ``mask/`` only when all of them are done, so an interrupted run leaves no half-written file and no
 half-done sequence; masks that exist are kept unless ``force``. Lens distortion is ignored, as by
-the reader. Time: one rasterisation of body and object per frame (about 0.1-0.3 s at 1920x1080 on
-one core).
+the reader. Time: one rasterisation of body and object per frame, measured 0.40-0.43 s at
+1920x1080 for a mesh of SMPL-X's face count on one core of a loaded machine.
 """
 
 from __future__ import annotations
