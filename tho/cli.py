@@ -34,14 +34,27 @@ def _seed_list(text: str) -> list[int]:
     return seeds
 
 
+def _at_least_one(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected at least 1 (runs at once), got {n}")
+    return n
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="tho", description="THO: real-time 4D human-object interaction reconstruction.")
+    ap = argparse.ArgumentParser(prog="tho", description="THO: real-time 4D human-object interaction reconstruction.",
+                                 epilog="--debug (anywhere) or THO_DEBUG=1: show the traceback of an error.")
     sub = ap.add_subparsers(dest="verb", metavar="VERB")
     sub.required = True
 
     p = sub.add_parser("fit", help="train a model", description="Train THO from a recipe (new run directory) "
                        "or continue a run directory (--ckpt last resumes a killed run).")
     _add_run_args(p, "resume from last|best|PATH")
+    p.add_argument("--overwrite", action="store_true", help="train an existing run directory again from scratch "
+                   "(its checkpoints and results are removed; without it, `tho fit` refuses to replace a run)")
 
     for verb, what in (("validate", "validation split"), ("test", "test split; writes results tables")):
         p = sub.add_parser(verb, help=f"evaluate on the {what}",
@@ -160,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("sweep", metavar="SWEEP.yaml")
     p.add_argument("overrides", nargs="*", metavar="k=v", help="overrides applied to every trial")
     p.add_argument("--out", default=None, help="sweep directory (default runs/sweeps/<sweep name>)")
-    p.add_argument("--max-parallel", type=int, default=1, help="runs at once (each seed of a trial is a run)")
+    p.add_argument("--max-parallel", type=_at_least_one, default=1, help="runs at once (each seed of a trial is a run)")
     p.add_argument("--seeds", type=_seed_list, default=None, metavar="S1,S2,...",
                    help="run every trial once per seed (replaces the sweep file's `seeds:`), e.g. 1,2,3")
     p.add_argument("--demo", action="store_true", help="run the sweep at demo scale (its `demo:` section)")
@@ -195,9 +208,19 @@ def cmd_fit(args) -> int:
     from . import run as runmod
     from .trainer import build_trainer
 
-    ctx = runmod.prepare(args.target, args.overrides, "fit")
+    from .preflight import check_ranks, check_state_dict, read_checkpoint
+
+    ctx = runmod.prepare(args.target, args.overrides, "fit", write=False)
     ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if ctx.existing else None)
+    if runmod.env_rank() == 0:
+        runmod.check_fit_target(ctx, ckpt, overwrite=args.overwrite)  # never replaces a run silently
     dm, model = _fresh(ctx.cfg)
+    check_ranks(ctx.cfg, dm, ("val",))  # before the launcher starts the other processes
+    if ckpt is not None:
+        check_state_dict(read_checkpoint(ckpt), model, ckpt)
+    if args.overwrite and runmod.env_rank() == 0:
+        runmod.clear_checkpoints(ctx.run_dir)
+    runmod.commit(ctx, "fit", args.overrides)  # the run directory appears only now
     trainer = build_trainer(ctx.cfg, ctx.run_dir)
     print(f"[tho] run directory: {ctx.run_dir}")
     trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
@@ -206,37 +229,42 @@ def cmd_fit(args) -> int:
 
 def _load_for_eval(args, verb: str):
     """(recipe, datamodule, model, output dir) of `tho validate|test`."""
-    import torch
     from omegaconf import OmegaConf
 
     from . import run as runmod
     from .config import apply_overrides, from_container
-    from .system import THOSystem
+    from .preflight import check_out_dir, load_system, read_checkpoint
     from .trainer import build_datamodule
 
+    if args.target and "=" in args.target and not Path(args.target).exists():
+        args.overrides, args.target = [args.target, *args.overrides], None  # `tho test --ckpt X.ckpt k=v`
+    ctx = None
     if args.target is None:
-        if not args.ckpt or args.ckpt in ("last", "best"):
+        if not args.ckpt or args.ckpt in ("last", "best", "untrained"):
             raise SystemExit(f"tho {verb}: give RECIPE|RUN_DIR, or --ckpt PATH to a checkpoint file")
         ckpt = runmod.resolve_ckpt(args.ckpt, None)
-        stored = torch.load(ckpt, map_location="cpu", weights_only=False).get("hyper_parameters", {}).get("recipe")
-        if stored is None:
-            raise SystemExit(f"tho {verb}: {ckpt} holds no THO recipe (not written by `tho fit`?)")
+        stored = read_checkpoint(ckpt)["hyper_parameters"]["recipe"]
         cfg = from_container(apply_overrides(stored, args.overrides))
         out = Path(args.out) if args.out else Path(ckpt).resolve().parent.parent / verb
     else:
-        ctx = runmod.prepare(args.target, args.overrides, verb)
+        ctx = runmod.prepare(args.target, args.overrides, verb, write=False)
         if args.ckpt is None:
             raise SystemExit(f"tho {verb}: --ckpt last|best|untrained|PATH is required")
         if args.ckpt == "untrained":  # the baseline: the network `tho fit` starts from (same seed)
-            out = Path(args.out) if args.out else ctx.run_dir / f"{verb}_untrained"
-            return (ctx.cfg, *_fresh(ctx.cfg), out)
+            out = check_out_dir(Path(args.out) if args.out else ctx.run_dir / f"{verb}_untrained", "--out")
+            fresh = _fresh(ctx.cfg)
+            runmod.commit(ctx, verb, args.overrides)
+            return (ctx.cfg, *fresh, out)
         ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if runmod.is_run_dir(ctx.run_dir) else None)
         cfg = ctx.cfg
         out = Path(args.out) if args.out else ctx.run_dir / verb
+    check_out_dir(out, "--out")
     _seed(cfg)
     dm = build_datamodule(cfg)
     dm.prepare_data()
-    model = THOSystem.load_from_checkpoint(ckpt, map_location="cpu", recipe=OmegaConf.to_container(cfg, resolve=True))
+    model = load_system(ckpt, OmegaConf.to_container(cfg, resolve=True))
+    if ctx is not None:
+        runmod.commit(ctx, verb, args.overrides)  # only once the recipe, data and model are good
     return cfg, dm, model, out
 
 
@@ -364,11 +392,10 @@ def cmd_params(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .config import yaml_load
-    from .sweep import collect, run_sweep
+    from .sweep import _read, collect, run_sweep
 
     path = Path(args.sweep)
-    name = (yaml_load(path.read_text()) or {}).get("name", path.stem) if path.is_file() else path.stem
+    name = _read(path).get("name", path.stem) if path.is_file() else path.stem
     out = Path(args.out) if args.out else Path("runs") / "sweeps" / (f"{name}-demo" if args.demo else name)
     if args.collect:
         collect(path, out, seeds=args.seeds)
@@ -387,6 +414,9 @@ VERBS = {"fit": cmd_fit, "validate": cmd_eval, "test": cmd_eval, "config": cmd_c
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .errors import run_verb, split_debug
+
+    argv, debug = split_debug(list(sys.argv[1:] if argv is None else argv))
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     # `k=v` overrides may also come after options (`tho fit RUN --ckpt last trainer.max_epochs=9`)
@@ -395,13 +425,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unrecognized arguments: {' '.join(stray or extra)}")
     if extra:
         args.overrides = list(args.overrides) + extra
-    from .registry import ConfigError, RegistryError
-
-    try:
-        return VERBS[args.verb](args) or 0
-    except (ConfigError, RegistryError, FileNotFoundError) as exc:
-        print(f"tho {args.verb}: error: {exc}", file=sys.stderr)
-        return 2
+    # a user error is one line and exit 2 (tho/errors.py); --debug / THO_DEBUG=1 add the traceback
+    return run_verb(args.verb, lambda: VERBS[args.verb](args), debug=debug)
 
 
 if __name__ == "__main__":

@@ -326,6 +326,9 @@ def validate_recipe(cfg: DictConfig, base_dir: str | None = None) -> None:
     for required in ("data", "body_model", "model"):
         if required not in plain:
             raise ConfigError(f"recipe is missing the {required!r} section")
+    from .recipe_checks import check_recipe
+
+    check_recipe(plain)  # values that type-check but cannot work (batch 0, lr < 0, heads not dividing dim)
 
 
 def to_yaml(cfg: DictConfig) -> str:

@@ -142,14 +142,57 @@ def prepare(target: str | os.PathLike, overrides: list[str], verb: str, *, write
         run_dir = new_run_dir(cfg, target)
         ctx = RunContext(cfg, run_dir, existing=run_dir.exists() and is_run_dir(run_dir))
     os.environ[ENV_RUN_DIR] = str(ctx.run_dir)
-    if write and env_rank() == 0:
-        ctx.run_dir.mkdir(parents=True, exist_ok=True)
-        # the run's recipe is what trained it: evaluating with overrides (`tho test RUN
-        # eval.num_samples=...`) records them in meta.json / overrides.txt but never rewrites it
-        if verb == "fit" or not ctx.existing:
-            atomic_write_text(ctx.run_dir / CONFIG_NAME, to_yaml(ctx.cfg))
-        write_meta(ctx.run_dir, verb, overrides)
+    if write:
+        commit(ctx, verb, overrides)
     return ctx
+
+
+def commit(ctx: RunContext, verb: str, overrides: list[str]) -> None:
+    """Create the run directory and write its recipe and meta (rank 0) -- only once the recipe,
+    the data and the model have validated, so that bad input leaves no directory behind."""
+    if env_rank() != 0:
+        return
+    from .preflight import check_out_dir
+
+    check_out_dir(ctx.run_dir, "run directory")
+    ctx.run_dir.mkdir(parents=True, exist_ok=True)
+    # the run's recipe is what trained it: evaluating with overrides (`tho test RUN
+    # eval.num_samples=...`) records them in meta.json / overrides.txt but never rewrites it
+    if verb == "fit" or not ctx.existing:
+        atomic_write_text(ctx.run_dir / CONFIG_NAME, to_yaml(ctx.cfg))
+    write_meta(ctx.run_dir, verb, overrides)
+
+
+def checkpoints_of(run_dir: Path) -> list[str]:
+    d = run_dir / "checkpoints"
+    return sorted(p.name for p in d.glob("*.ckpt")) if d.is_dir() else []
+
+
+def check_fit_target(ctx: RunContext, ckpt: str | None, *, overwrite: bool) -> None:
+    """`tho fit` never replaces a trained run silently: a run directory with checkpoints is resumed
+    (``--ckpt last``) or, with ``--overwrite``, started again (its old checkpoints removed)."""
+    from .errors import UserError
+
+    d = ctx.run_dir
+    if d.exists() and not d.is_dir():
+        raise UserError(f"run directory {d}: exists and is not a folder; choose another run.dir")
+    have = checkpoints_of(d) if d.is_dir() else []
+    if have and ckpt is None and not overwrite:
+        raise UserError(
+            f"run directory {d} already holds a run ({', '.join(have)}): resume it with `tho fit {d} --ckpt last`, "
+            "start a new run without run.dir (a new timestamped folder), or pass --overwrite to train it again "
+            "from scratch (its checkpoints are removed, logs/metrics.csv is kept)")
+    if d.is_dir() and not is_run_dir(d) and any(p.name != "sweep.log" for p in d.iterdir()):
+        raise UserError(f"run.dir {d} is a non-empty folder that is not a THO run directory; choose a new or empty folder")
+
+
+def clear_checkpoints(run_dir: Path) -> None:
+    """``tho fit --overwrite``: the old run's checkpoints and results go (a stale best.ckpt would
+    otherwise survive a new run that never beats it)."""
+    import shutil
+
+    for sub in ("checkpoints", "test", "validate"):
+        shutil.rmtree(run_dir / sub, ignore_errors=True)
 
 
 def resolve_ckpt(spec: str | None, run_dir: Path | None) -> str | None:

@@ -101,7 +101,12 @@ class Stat:
 def _read(path: Path) -> dict:
     if not path.is_file():
         raise ConfigError(f"sweep file not found: {path}")
-    data = yaml_load(path.read_text()) or {}
+    try:
+        data = yaml_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        at = f" (line {where.line + 1}, column {where.column + 1})" if where is not None else ""
+        raise ConfigError(f"{path}: invalid YAML{at}: {getattr(exc, 'problem', None) or exc}; fix the file's syntax") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a sweep file must be a mapping")
     unknown = set(data) - set(KEYS)
@@ -272,11 +277,14 @@ def _resolve(cmd: list[str], run_dir: Path) -> list[str]:
 
 def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = False, extra: list[str] = (),
               dry_run: bool = False, seeds: list[int] | None = None) -> Path:
-    out.mkdir(parents=True, exist_ok=True)
+    if max_parallel < 1:
+        raise ConfigError(f"--max-parallel {max_parallel}: expected at least 1 (runs at once)")
     sweep = load_sweep(path, demo=demo, extra=list(extra), work=out / "_recipes", seeds=seeds)
     _warn_empty_rows(sweep)
     trials = sweep.trials
     plans = {t.name: _trial_cmds(t, out / t.name) for t in trials}
+    _validate_trials(path, trials, plans)  # every trial's recipe, before the first one starts
+    out.mkdir(parents=True, exist_ok=True)
     todo = [t for t in trials if plans[t.name]]
     for t in trials:
         state = "done, skipped" if t not in todo else "to run"
@@ -322,7 +330,8 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
                 log.close()
                 del running[name]
                 failed.append(name)
-                print(f"[sweep] {name} FAILED (exit {proc.returncode}); see {out / name / 'sweep.log'}")
+                cause = _failure_cause(out / name / "sweep.log")
+                print(f"[sweep] {name} FAILED (exit {proc.returncode}): {cause}; see {out / name / 'sweep.log'}")
                 continue
             if rest:
                 cmd = _resolve(rest[0], out / name)
@@ -335,8 +344,32 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
                 print(f"[sweep] {name} done ({time.time() - start:.0f} s since sweep start)")
     collect(path, out, sweep=sweep)
     if failed:
-        raise SystemExit(f"[sweep] {len(failed)} trial(s) failed: {', '.join(failed)} (rerun to retry them)")
+        causes = "; ".join(f"{n}: {_failure_cause(out / n / 'sweep.log')}" for n in failed)
+        raise SystemExit(f"[sweep] {len(failed)} trial(s) failed: {causes} (rerun to retry them)")
     return out
+
+
+def _validate_trials(path: Path, trials: list[Trial], plans: dict[str, list[list[str]]]) -> None:
+    """Load (and so validate) the recipe of every trial that still has to start training."""
+    from .config import load_recipe
+
+    for t in trials:
+        first = plans[t.name][0] if plans[t.name] else []
+        if first[3:5] == ["fit", str(t.recipe)]:  # a fresh start (a resume reloads its run's recipe)
+            try:
+                load_recipe(t.recipe, t.overrides)
+            except ConfigError as exc:
+                raise ConfigError(f"{path}: trial {t.name!r} ({t.recipe.name}): {exc}") from None
+
+
+def _failure_cause(log: Path) -> str:
+    """The error line of a failed trial's log (the CLI's one-line error, else its last line)."""
+    try:
+        lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return "no log"
+    errors = [ln for ln in lines if ": error: " in ln or ln.startswith(("Error", "ValueError", "RuntimeError"))]
+    return (errors or lines or ["no output"])[-1][:300]
 
 
 # --------------------------------------------------------------------------- collecting

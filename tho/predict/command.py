@@ -17,7 +17,6 @@ import sys
 import time
 from pathlib import Path
 
-from tho.registry import RegistryError
 
 USER_INPUTS = ("masks", "object", "gvhmr", "intrinsics")
 
@@ -72,20 +71,12 @@ def load_system(ckpt: str, overrides: list[str], device: str):
     import torch
 
     from tho.config import apply_overrides
-    from tho.system import THOSystem
+    from tho.preflight import load_system as load_checked, read_checkpoint
 
-    from .frames import InputError
-
-    if not Path(ckpt).is_file():
-        raise FileNotFoundError(f"--ckpt {ckpt}: no such checkpoint file")
-    kwargs = {}
-    if overrides:
-        stored = torch.load(ckpt, map_location="cpu", weights_only=False, mmap=True)
-        recipe = (stored.get("hyper_parameters") or {}).get("recipe")
-        if recipe is None:
-            raise InputError(f"--ckpt {ckpt}: no recipe in its hyper-parameters; is it a THO checkpoint?")
-        kwargs["recipe"] = apply_overrides(recipe, overrides)
-    system = THOSystem.load_from_checkpoint(ckpt, map_location="cpu", **kwargs)
+    recipe = None
+    if overrides:  # the stored recipe, overridden (checked like any recipe)
+        recipe = apply_overrides(read_checkpoint(ckpt)["hyper_parameters"]["recipe"], overrides)
+    system = load_checked(ckpt, recipe)
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
     return system.to(torch.device(device)).eval()
@@ -102,7 +93,10 @@ def predict(args: argparse.Namespace) -> list[Path]:
     from .pipeline import predict_sequence
     from .writers import Staging, write_meshes, write_predictions
 
+    from tho.preflight import check_out_dir
+
     _check_args(args)
+    check_out_dir(args.out, "--out")
     progress = not args.quiet
     system = load_system(args.ckpt, args.overrides, args.device)
     out = Path(args.out)
@@ -154,10 +148,12 @@ def run_predict(args: argparse.Namespace) -> int:
 
     Input problems surface as ``ValueError`` / ``FileNotFoundError`` with messages naming the file
     and what was expected (the input readers, the prior plugins, the recipe's validation)."""
+    from tho.errors import report, user_error_types
+
     try:
         written = predict(args)
-    except (ValueError, FileNotFoundError, RegistryError) as exc:
-        print(f"tho predict: error: {exc}", file=sys.stderr)
+    except (ValueError, *user_error_types()) as exc:
+        report("predict", exc)
         return 2
     out = Path(args.out)
     meshes = [p for p in written if p.parent.name == "meshes"]

@@ -1,0 +1,583 @@
+"""The bad-input catalogue of issue 14: every case run through the `tho` CLI, one outcome each.
+
+    python tools/bad_inputs.py                       # this checkout
+    python tools/bad_inputs.py --repo /tmp/base      # another checkout (e.g. a worktree of the base commit)
+    python tools/bad_inputs.py --only 'ckpt*' --json out.json
+
+Outcomes: ``clear`` (non-zero exit, one error line, no traceback, nothing written or changed; for
+a case whose expected answer is a warning: exit 0 and a ``warning`` line, or a clear error),
+``traceback``, ``silent`` (exit 0 where an error or a warning was due), ``partial`` (an error, but
+a watched file or folder was written or changed), ``hang`` (no answer within ``--timeout``),
+``wrong`` (a valid command, e.g. ``tho test --ckpt X.ckpt k=v``, that fails).
+Each case runs in a fresh process in its own scratch folder over a copy of the tiny world that
+the tests use, so the counts are reproducible. The other checkout is put first on PYTHONPATH
+(its ``tho`` and ``plugins`` as ``tho_plugins``) with this venv's libraries.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+HERE = Path(__file__).resolve().parent.parent
+TINY = dict(sequences=6, frames=16, seed=0, width=160, height=120)
+
+
+def tiny_overrides(world: Path) -> list[str]:
+    """tests/conftest.py's tiny_overrides (copied so that the tool runs against any checkout)."""
+    return [
+        f"paths.synthetic={world}", "data.sequences=6", "data.frames=16", "data.width=160", "data.height=120",
+        "data.num_workers=0", "data.batch_size=2", "data.clip_len=8", "data.train_clips_per_epoch=6",
+        "data.val_sequences=1", "data.val_max_frames=8", "data.crop.size=64", "model.dim=32",
+        "model.n_human_tokens=64", "model.backbone.width=32", "model.backbone.depth=1", "model.backbone.heads=2",
+        "model.spatial.heads=2", "model.temporal.layers=1", "model.temporal.heads=2", "model.temporal.window=4",
+        "eval.num_samples=300", "trainer.max_epochs=1", "trainer.check_val_every_n_epoch=1",
+        "trainer.log_every_n_steps=1", "trainer.ckpt_every_n_steps=0", "trainer.enable_progress_bar=false",
+        "optim.warmup_steps=0",
+    ]
+
+
+@dataclass
+class Ctx:
+    repo: Path
+    world: Path  # the pristine tiny world (never modified)
+    work: Path  # this case's scratch folder (the process's cwd)
+    run: Path  # a finished tiny run (a copy per case): config.yaml, checkpoints/{last,best}.ckpt, test/
+    env: dict
+
+    @property
+    def demo(self) -> str:
+        return str(self.repo / "recipes" / "demo.yaml")
+
+    def tiny(self, world: Path | None = None) -> list[str]:
+        return tiny_overrides(world or self.world)
+
+    def world_copy(self) -> Path:
+        dst = self.work / "world"
+        if not dst.exists():
+            shutil.copytree(self.world, dst, symlinks=True)
+        return dst
+
+    def seq(self, world: Path | None = None) -> str:
+        return json.loads(((world or self.world) / "split.json").read_text())["test"][-1]
+
+    def user_video(self) -> dict:
+        """A user's frames folder, masks and GVHMR file made from a world sequence."""
+        seq = self.seq()
+        src = self.world / "sequences" / seq
+        frames, masks = self.work / "frames", self.work / "masks"
+        for d in (frames, masks / "human", masks / "object"):
+            d.mkdir(parents=True, exist_ok=True)
+        for i, f in enumerate(sorted(p for p in src.iterdir() if p.is_dir())):
+            shutil.copy(f / "k1.color.jpg", frames / f"{i:04d}.jpg")
+            shutil.copy(f / "k1.person_mask.png", masks / "human" / f"{i:04d}.png")
+            shutil.copy(f / "k1.obj_rend_mask.png", masks / "object" / f"{i:04d}.png")
+        gvhmr = self.work / "hmr4d_results.pt"
+        shutil.copy(self.world / "gvhmr" / seq / "hmr4d_results.pt", gvhmr)
+        return {"frames": frames, "masks": masks, "gvhmr": gvhmr}
+
+    def predict_video(self, **change) -> list[str]:
+        v = self.user_video()
+        v.update(change)
+        return ["predict", "--ckpt", str(self.run / "checkpoints" / "last.ckpt"), "--frames", str(v["frames"]),
+                "--masks", str(v["masks"]), "--object", str(v.get("object", "chairwood")), "--data-root", str(self.world),
+                "--gvhmr", str(v["gvhmr"]), "--out", str(self.work / "out"), "--no-video", "--workers", "0", "--quiet"]
+
+    def fit(self, *extra: str, world: Path | None = None) -> list[str]:
+        return ["fit", self.demo, *self.tiny(world), f"run.dir={self.work / 'run_new'}", "trainer.max_steps=1", *extra]
+
+
+@dataclass
+class Case:
+    name: str
+    group: str
+    build: Callable[[Ctx], list[str]]  # -> argv (after `tho`); may write bad files into ctx.work
+    expect: str = "error"  # error | warn
+    watch: Callable[[Ctx], list[Path]] = field(default=lambda c: [c.work / "run_new", c.work / "out", c.run])
+    owner: str = ""  # "h18": that helper's part of the issue
+    timeout: float | None = None
+
+
+# --------------------------------------------------------------------------- helpers for bad files
+def torch_edit(src: Path, dst: Path, fn) -> Path:
+    import torch
+
+    data = torch.load(src, map_location="cpu", weights_only=False)
+    fn(data)
+    torch.save(data, dst)
+    return dst
+
+
+def truncate(src: Path, dst: Path, frac: float = 0.5) -> Path:
+    data = src.read_bytes()
+    dst.write_bytes(data[: int(len(data) * frac)])
+    return dst
+
+
+def gvhmr_edit(c: Ctx, fn) -> Path:
+    import torch
+
+    path = c.work / "bad_hmr4d_results.pt"
+    data = torch.load(c.world / "gvhmr" / c.seq() / "hmr4d_results.pt", weights_only=False)
+    fn(data)
+    torch.save(data, path)
+    return path
+
+
+def _nan_frame(d):
+    d["smpl_params_incam"]["transl"][3, 0] = float("nan")
+
+
+def _inf_frame(d):
+    d["smpl_params_incam"]["body_pose"][5, 7] = float("inf")
+
+
+def _short(d):
+    for k, v in d["smpl_params_incam"].items():
+        d["smpl_params_incam"][k] = v[:5]
+    if "K_fullimg" in d:
+        d["K_fullimg"] = d["K_fullimg"][:5]
+
+
+def _no_params(d):
+    d.pop("smpl_params_incam")
+
+
+def world_edit(c: Ctx, fn) -> Path:
+    w = c.world_copy()
+    fn(w)
+    return w
+
+
+def each_frame(world: Path, seq: str | None = None):
+    seqs = [seq] if seq else sorted(p.name for p in (world / "sequences").iterdir())
+    for s in seqs:
+        for f in sorted(p for p in (world / "sequences" / s).iterdir() if p.is_dir()):
+            yield f
+
+
+def _blank_masks(world: Path, seq: str | None, name: str = "k1.obj_rend_mask.png"):
+    import cv2
+    import numpy as np
+
+    for f in each_frame(world, seq):
+        m = cv2.imread(str(f / name), cv2.IMREAD_GRAYSCALE)
+        cv2.imwrite(str(f / name), np.zeros_like(m))
+
+
+def _resize_mask(world: Path, seq: str):
+    import cv2
+    import numpy as np
+
+    f = next(iter(each_frame(world, seq)))
+    cv2.imwrite(str(f / "k1.obj_rend_mask.png"), np.full((60, 80), 255, np.uint8))
+
+
+def _world_prior_nan(world: Path, seq: str):
+    import torch
+
+    p = world / "gvhmr" / seq / "hmr4d_results.pt"
+    d = torch.load(p, weights_only=False)
+    _nan_frame(d)
+    torch.save(d, p)
+
+
+def _truncate_template(world: Path, category: str):
+    ply = next((world / "objects" / category).glob("*.ply"))
+    truncate(ply, ply, 0.4)
+
+
+def _truncate_jpg(world: Path, seq: str):
+    f = next(iter(each_frame(world, seq)))
+    truncate(f / "k1.color.jpg", f / "k1.color.jpg", 0.3)
+
+
+def masks_edit(c: Ctx, kind: str) -> list[str]:
+    import cv2
+    import numpy as np
+
+    argv = c.predict_video()
+    masks = c.work / "masks"
+    if kind == "empty_object":
+        for p in (masks / "object").iterdir():
+            cv2.imwrite(str(p), np.zeros((TINY["height"], TINY["width"]), np.uint8))
+    elif kind == "size":
+        p = sorted((masks / "object").iterdir())[2]
+        cv2.imwrite(str(p), np.full((50, 70), 255, np.uint8))
+    elif kind == "missing":
+        sorted((masks / "human").iterdir())[4].unlink()
+    elif kind == "not_image":
+        sorted((masks / "object").iterdir())[1].write_bytes(b"nope")
+    return argv
+
+
+def sweep_file(c: Ctx, text: str) -> Path:
+    p = c.work / "sweep.yaml"
+    p.write_text(text)
+    return p
+
+
+def good_sweep(c: Ctx, trial_override: str = "", name: str = "s") -> Path:
+    ov = [*c.tiny(), "trainer.max_steps=1"]
+    lines = "\n".join(f"  - {o}" for o in ov)
+    bad = f"\n    overrides: [{trial_override}]" if trial_override else ""
+    return sweep_file(c, f"name: {name}\noverrides:\n{lines}\ntrials:\n  - name: a\n    recipe: {c.demo}\n"
+                         f"  - name: b\n    recipe: {c.demo}{bad}\n")
+
+
+def ckpt_other_recipe(c: Ctx) -> Path:
+    """The run's checkpoint with a tensor of another width: as if trained with another recipe."""
+    def widen(d):
+        sd = d["state_dict"]
+        k = next(k for k, v in sd.items() if v.dim() == 2 and "temporal" in k)
+        sd[k] = sd[k].new_zeros(sd[k].shape[0] + 8, sd[k].shape[1])
+    return torch_edit(c.run / "checkpoints" / "last.ckpt", c.work / "other.ckpt", widen)
+
+
+def ckpt_foreign(c: Ctx) -> Path:
+    import torch
+
+    p = c.work / "foreign.ckpt"
+    torch.save({"state_dict": {"fc.weight": torch.zeros(2, 2)}, "epoch": 3}, p)
+    return p
+
+
+def ckpt_missing_keys(c: Ctx) -> Path:
+    def drop(d):
+        sd = d["state_dict"]
+        for k in [k for k in sd if "object_head" in k][:2]:
+            sd.pop(k)
+    return torch_edit(c.run / "checkpoints" / "last.ckpt", c.work / "missing.ckpt", drop)
+
+
+def ckpt_nan(c: Ctx) -> Path:
+    def poison(d):
+        sd = d["state_dict"]
+        k = next(k for k, v in sd.items() if v.is_floating_point() and v.numel() > 4)
+        sd[k][0] = float("nan")
+    return torch_edit(c.run / "checkpoints" / "last.ckpt", c.work / "nan.ckpt", poison)
+
+
+def unwritable(c: Ctx) -> Path:
+    d = c.work / "ro"
+    d.mkdir(exist_ok=True)
+    (d / "blocker").write_text("a file where a folder is needed")
+    return d / "blocker" / "run"  # a folder inside a file: unwritable even for root
+
+
+def _copy_run_with_flag(c: Ctx) -> Path:
+    return c.run
+
+
+# --------------------------------------------------------------------------- the catalogue
+def recipe(name: str, *ov: str, expect: str = "error") -> Case:
+    return Case(f"recipe:{name}", "recipe values", lambda c: c.fit(*ov), expect=expect)
+
+
+CASES: list[Case] = [
+    # recipe values
+    recipe("batch_size=0", "data.batch_size=0"),
+    recipe("batch_size=-2", "data.batch_size=-2"),
+    recipe("clip_len=0", "data.clip_len=0"),
+    recipe("clip_len=-4", "data.clip_len=-4"),
+    recipe("lr=-1", "optim.lr=-1"),
+    recipe("lr=0", "optim.lr=0"),
+    recipe("lr=abc", "optim.lr=abc"),
+    recipe("weight_decay=-0.1", "optim.weight_decay=-0.1"),
+    recipe("betas=[0.9]", "optim.betas=[0.9]"),
+    recipe("betas=[0.9,1.5]", "optim.betas=[0.9,1.5]"),
+    recipe("warmup_steps=-1", "optim.warmup_steps=-1"),
+    recipe("dim=33 (not divisible by heads)", "model.dim=33"),
+    recipe("temporal.heads=3", "model.temporal.heads=3"),
+    recipe("spatial.heads=5", "model.spatial.heads=5"),
+    recipe("temporal.heads=0", "model.temporal.heads=0"),
+    recipe("backbone.heads=3", "model.backbone.heads=3"),
+    recipe("temporal.layers=0", "model.temporal.layers=0"),
+    recipe("precision=fp17", "trainer.precision=fp17"),
+    recipe("devices=3 on CPU", "trainer.devices=3"),
+    recipe("devices=0", "trainer.devices=0"),
+    recipe("accelerator=tpu", "trainer.accelerator=tpu"),
+    recipe("strategy=foo", "trainer.strategy=foo"),
+    recipe("max_epochs=-2", "trainer.max_epochs=-2", "trainer.max_steps=-1"),
+    recipe("check_val_every_n_epoch=0", "trainer.check_val_every_n_epoch=0"),
+    recipe("limit_train_batches=1.5", "trainer.limit_train_batches=1.5"),
+    recipe("limit_train_batches=0", "trainer.limit_train_batches=0"),
+    recipe("gradient_clip_val=-1", "trainer.gradient_clip_val=-1"),
+    recipe("num_workers=-1", "data.num_workers=-1"),
+    recipe("object_tokens=0", "data.object_tokens=0"),
+    recipe("crop.size=0", "data.crop.size=0"),
+    recipe("crop.margin=-1", "data.crop.margin=-1"),
+    recipe("eval.num_samples=0", "eval.num_samples=0"),
+    recipe("temporal.window > clip_len", "model.temporal.window=64"),
+    recipe("temporal.window=0", "model.temporal.window=0"),
+    recipe("val_sequences=-1", "data.val_sequences=-1"),
+    recipe("train_clips_per_epoch=-3", "data.train_clips_per_epoch=-3"),
+    recipe("seed=abc", "seed=abc"),
+    recipe("typo model.temporal.windw", "model.temporal.windw=4"),
+    recipe("unknown plugin temporal.name=gru", "model.temporal.name=gru"),
+    recipe("ckpt_every_n_steps=-1", "trainer.ckpt_every_n_steps=-1"),
+    Case("recipe:file missing", "recipe values", lambda c: ["fit", str(c.work / "nope.yaml"), f"run.dir={c.work / 'run_new'}"]),
+    Case("recipe:invalid YAML", "recipe values",
+         lambda c: ["fit", str(sweep_file(c, "base: [demo.yaml\nmodel: {dim: 3")), f"run.dir={c.work / 'run_new'}"]),
+    Case("recipe:override without =", "recipe values", lambda c: [*c.fit(), "model.dim"]),
+    # data
+    Case("data:object masks all empty (dataset)", "masks",
+         lambda c: c.fit(world=world_edit(c, lambda w: _blank_masks(w, None)))),
+    Case("data:object mask of another size (dataset)", "masks",
+         lambda c: c.fit(world=world_edit(c, lambda w: _resize_mask(w, json.loads((w / "split.json").read_text())["train"][0])))),
+    Case("data:truncated .ply template (dataset)", "templates",
+         lambda c: c.fit(world=world_edit(c, lambda w: _truncate_template(w, "chairwood")))),
+    Case("data:root missing", "data", lambda c: c.fit(world=c.work / "no_world")),
+    Case("data:gvhmr prior with NaN (dataset)", "priors",
+         lambda c: c.fit("data.human_prior.name=gvhmr", f"data.human_prior.results_dir={c.work / 'world' / 'gvhmr'}",
+                         world=world_edit(c, lambda w: _world_prior_nan(w, json.loads((w / "split.json").read_text())["train"][0])))),
+    Case("data check:truncated jpg", "data check", owner="h18",
+         build=lambda c: ["data", "check", str(world_edit(c, lambda w: _truncate_jpg(w, c.seq(w)))), "--dataset", "behave"]),
+    Case("data check:root missing", "data check", lambda c: ["data", "check", str(c.work / "nope"), "--dataset", "behave"]),
+    # priors (the user's --gvhmr file)
+    Case("prior:NaN in one frame", "priors", lambda c: c.predict_video(gvhmr=gvhmr_edit(c, _nan_frame))),
+    Case("prior:inf in one frame", "priors", lambda c: c.predict_video(gvhmr=gvhmr_edit(c, _inf_frame))),
+    Case("prior:too short (names the --gvhmr file)", "priors", lambda c: c.predict_video(gvhmr=gvhmr_edit(c, _short))),
+    Case("prior:no smpl_params_incam", "priors", lambda c: c.predict_video(gvhmr=gvhmr_edit(c, _no_params))),
+    Case("prior:not a torch file", "priors",
+         lambda c: c.predict_video(gvhmr=(c.work / "junk.pt", (c.work / "junk.pt").write_text("x"))[0])),
+    Case("prior:missing file", "priors", lambda c: c.predict_video(gvhmr=c.work / "none.pt")),
+    # masks (the user's --masks)
+    Case("masks:all object masks empty", "masks", lambda c: masks_edit(c, "empty_object")),
+    Case("masks:one mask of another size", "masks", lambda c: masks_edit(c, "size")),
+    Case("masks:a human mask missing", "masks", lambda c: masks_edit(c, "missing")),
+    Case("masks:a mask that is no image", "masks", lambda c: masks_edit(c, "not_image")),
+    # templates
+    Case("template:truncated .ply", "templates",
+         lambda c: c.predict_video(object=truncate(next((c.world / "objects" / "chairwood").glob("*.ply")), c.work / "t.ply", 0.4))),
+    Case("template:empty .ply", "templates",
+         lambda c: c.predict_video(object=(c.work / "e.ply", (c.work / "e.ply").write_bytes(b""))[0])),
+    Case("template:missing file", "templates", lambda c: c.predict_video(object=c.work / "none.ply")),
+    Case("template:unknown category", "templates", lambda c: c.predict_video(object="chairwod")),
+    # checkpoints
+    Case("ckpt:truncated (test)", "checkpoints",
+         lambda c: ["test", "--ckpt", str(truncate(c.run / "checkpoints" / "last.ckpt", c.work / "t.ckpt")), "--out", str(c.work / "out")]),
+    Case("ckpt:empty file (test)", "checkpoints",
+         lambda c: ["test", "--ckpt", str((c.work / "e.ckpt", (c.work / "e.ckpt").write_bytes(b""))[0]), "--out", str(c.work / "out")]),
+    Case("ckpt:text file (test)", "checkpoints",
+         lambda c: ["test", "--ckpt", str((c.work / "x.ckpt", (c.work / "x.ckpt").write_text("hello"))[0]), "--out", str(c.work / "out")]),
+    Case("ckpt:foreign (test)", "checkpoints", lambda c: ["test", "--ckpt", str(ckpt_foreign(c)), "--out", str(c.work / "out")]),
+    Case("ckpt:another recipe's shapes (test RUN)", "checkpoints",
+         lambda c: ["test", str(c.run), "--ckpt", str(ckpt_other_recipe(c)), "--out", str(c.work / "out")]),
+    Case("ckpt:missing keys (test RUN)", "checkpoints",
+         lambda c: ["test", str(c.run), "--ckpt", str(ckpt_missing_keys(c)), "--out", str(c.work / "out")]),
+    Case("ckpt:NaN weights (test)", "checkpoints", lambda c: ["test", "--ckpt", str(ckpt_nan(c)), "--out", str(c.work / "out")]),
+    Case("ckpt:truncated (predict)", "checkpoints",
+         lambda c: ["predict", "--ckpt", str(truncate(c.run / "checkpoints" / "last.ckpt", c.work / "t.ckpt")),
+                    "--sequence", c.seq(), "--out", str(c.work / "out"), "--no-video", "--workers", "0", "--quiet"]),
+    Case("ckpt:foreign (fit resume)", "checkpoints", lambda c: ["fit", str(c.run), "--ckpt", str(ckpt_foreign(c))]),
+    Case("ckpt:last missing (test RUN --ckpt last)", "checkpoints",
+         lambda c: (os.remove(c.run / "checkpoints" / "last.ckpt"), ["test", str(c.run), "--ckpt", "last"])[1]),
+    Case("ckpt:no such file", "checkpoints", lambda c: ["test", "--ckpt", str(c.work / "none.ckpt")]),
+    Case("cli:test --ckpt X.ckpt k=v", "checkpoints",
+         lambda c: ["test", "--ckpt", str(c.run / "checkpoints" / "last.ckpt"), "eval.num_samples=200", "--out", str(c.work / "out")],
+         expect="ok", watch=lambda c: []),
+    # output paths and run directories
+    Case("out:run.dir is a file", "output paths",
+         lambda c: [*c.fit()[:-2], f"run.dir={(c.work / 'f', (c.work / 'f').write_text('x'))[0]}", "trainer.max_steps=1"],
+         watch=lambda c: [c.work / "f"]),
+    Case("out:run.dir unwritable", "output paths",
+         lambda c: [*c.fit()[:-2], f"run.dir={unwritable(c)}", "trainer.max_steps=1"], watch=lambda c: [c.work / "ro"]),
+    Case("out:test --out is a file", "output paths",
+         lambda c: ["test", str(c.run), "--ckpt", "last", "--out", str((c.work / "f", (c.work / "f").write_text("x"))[0])],
+         watch=lambda c: [c.work / "f", c.run]),
+    Case("out:predict --out is a file", "output paths",
+         lambda c: ["predict", "--ckpt", str(c.run / "checkpoints" / "last.ckpt"), "--sequence", c.seq(), "--out",
+                    str((c.work / "f", (c.work / "f").write_text("x"))[0]), "--no-video", "--workers", "0", "--quiet"],
+         watch=lambda c: [c.work / "f"]),
+    Case("out:predict --out unwritable", "output paths",
+         lambda c: ["predict", "--ckpt", str(c.run / "checkpoints" / "last.ckpt"), "--sequence", c.seq(), "--out",
+                    str(unwritable(c)), "--no-video", "--workers", "0", "--quiet"], watch=lambda c: [c.work / "ro"]),
+    Case("run:fit RUN_DIR without --ckpt (overwrites)", "run directories",
+         lambda c: ["fit", str(c.run), "trainer.max_steps=1"]),
+    Case("run:fit recipe run.dir=EXISTING run", "run directories",
+         lambda c: ["fit", c.demo, *c.tiny(), f"run.dir={c.run}", "trainer.max_steps=1"]),
+    Case("run:fit RUN_DIR --ckpt last with a changed model", "run directories",
+         lambda c: ["fit", str(c.run), "--ckpt", "last", "model.dim=48", "model.temporal.heads=2"]),
+    Case("run:test a folder that is no run", "run directories",
+         lambda c: ["test", str((c.work / "empty", (c.work / "empty").mkdir())[0]), "--ckpt", "last"]),
+    # sweeps
+    Case("sweep:--max-parallel 0", "sweep files",
+         lambda c: ["sweep", str(good_sweep(c)), "--out", str(c.work / "out"), "--max-parallel", "0"], timeout=90),
+    Case("sweep:--max-parallel -1", "sweep files",
+         lambda c: ["sweep", str(good_sweep(c)), "--out", str(c.work / "out"), "--max-parallel", "-1"], timeout=90),
+    Case("sweep:invalid YAML", "sweep files",
+         lambda c: ["sweep", str(sweep_file(c, "name: s\ntrials: [\n  - {name: a")), "--out", str(c.work / "out")]),
+    Case("sweep:a trial's bad override", "sweep files",
+         lambda c: ["sweep", str(good_sweep(c, "data.batch_size=0")), "--out", str(c.work / "out")], timeout=240),
+    Case("sweep:a trial's unknown key", "sweep files",
+         lambda c: ["sweep", str(good_sweep(c, "model.dimm=3")), "--out", str(c.work / "out")], timeout=240),
+    Case("sweep:file missing", "sweep files", lambda c: ["sweep", str(c.work / "none.yaml"), "--out", str(c.work / "out")]),
+    Case("sweep:not a mapping", "sweep files",
+         lambda c: ["sweep", str(sweep_file(c, "- a\n- b\n")), "--out", str(c.work / "out")]),
+    # predict
+    Case("predict:unknown sequence", "predict", lambda c: ["predict", "--ckpt", str(c.run / "checkpoints" / "last.ckpt"),
+                                                           "--sequence", "Date09_nope", "--out", str(c.work / "out"), "--quiet"]),
+    Case("predict:frames folder empty", "predict",
+         lambda c: c.predict_video(frames=(c.work / "noframes", (c.work / "noframes").mkdir())[0])),
+    Case("predict:bad --intrinsics", "predict",
+         lambda c: [*c.predict_video(), "--intrinsics", "500,abc"]),
+    Case("predict:--set bad key", "predict",
+         lambda c: ["predict", "--ckpt", str(c.run / "checkpoints" / "last.ckpt"), "--sequence", c.seq(), "--out",
+                    str(c.work / "out"), "--set", "model.dimm=3", "--quiet"]),
+]
+
+
+# --------------------------------------------------------------------------- running
+def snapshot(paths: list[Path]) -> dict:
+    out = {}
+    for p in paths:
+        if not p.exists():
+            out[str(p)] = None
+            continue
+        files = [p] if p.is_file() else sorted(q for q in p.rglob("*") if q.is_file())
+        h = hashlib.sha1()
+        for q in files:
+            h.update(str(q.relative_to(p) if q != p else q.name).encode())
+            h.update(hashlib.sha1(q.read_bytes()).digest())
+        out[str(p)] = h.hexdigest()
+    return out
+
+
+def classify(case: Case, rc: int | None, out: str, err: str, changed: list[str]) -> str:
+    if rc is None:
+        return "hang"
+    if "Traceback (most recent call last)" in out + err:
+        return "traceback"
+    if case.expect == "ok":  # a valid command that must work
+        return "clear" if rc == 0 else "wrong"
+    if case.expect == "warn" and rc == 0:
+        return "clear" if "warning" in (out + err).lower() else "silent"
+    if rc == 0:
+        return "silent"
+    return "partial" if changed else "clear"
+
+
+def last_line(text: str) -> str:
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    return lines[-1][:200] if lines else ""
+
+
+def make_env(repo: Path, scratch: Path) -> dict:
+    env = dict(os.environ, THO_NO_PROGRESS="1", PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
+    env.pop("THO_DEBUG", None)
+    if repo.resolve() != HERE:
+        shim = scratch / "pythonpath"
+        shim.mkdir(exist_ok=True)
+        for name, target in (("tho", repo / "tho"), ("tho_plugins", repo / "plugins")):
+            link = shim / name
+            if not link.exists():
+                link.symlink_to(target.resolve())
+        env["PYTHONPATH"] = os.pathsep.join([str(shim), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return env
+
+
+def run_cli(argv: list[str], env: dict, cwd: Path, timeout: float) -> tuple[int | None, str, str, float]:
+    start = time.time()
+    proc = subprocess.Popen([sys.executable, "-m", "tho.cli", *argv], cwd=cwd, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+        rc = proc.returncode
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        rc = None
+    return rc, out, err, time.time() - start
+
+
+def make_world(scratch: Path) -> Path:
+    cached = HERE / ".cache" / "tests" / "tiny-world"
+    if (cached / "synth_manifest.json").is_file():
+        return cached
+    sys.path.insert(0, str(HERE))
+    from tho.synth import ensure_world
+
+    return ensure_world(cached, workers=1, **TINY)
+
+
+def make_run(repo: Path, world: Path, scratch: Path, env: dict) -> Path:
+    run = scratch / "base_run"
+    if not (run / "checkpoints" / "last.ckpt").is_file():
+        argv = ["fit", str(repo / "recipes" / "demo.yaml"), *tiny_overrides(world), f"run.dir={run}"]
+        rc, out, err, _ = run_cli(argv, env, scratch, 900)
+        if rc != 0:
+            sys.exit(f"the tiny base run failed:\n{out[-2000:]}\n{err[-4000:]}")
+    return run
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repo", default=str(HERE), help="the checkout whose `tho` is tried (default: this one)")
+    ap.add_argument("--only", default="*", help="shell pattern over case names")
+    ap.add_argument("--timeout", type=float, default=180.0, help="seconds per case before it counts as a hang")
+    ap.add_argument("--json", default=None, help="also write the results here")
+    ap.add_argument("--keep", action="store_true", help="keep the scratch folder")
+    args = ap.parse_args()
+    repo = Path(args.repo).resolve()
+    scratch = Path(tempfile.mkdtemp(prefix="tho-bad-inputs-"))
+    env = make_env(repo, scratch)
+    world = make_world(scratch)
+    cases = [c for c in CASES if fnmatch.fnmatch(c.name, args.only)]
+    base_run = make_run(repo, world, scratch, env) if cases else None
+    results = []
+    print(f"{len(cases)} cases against {repo} (scratch {scratch})", file=sys.stderr)
+    for i, case in enumerate(cases):
+        work = scratch / f"case{i:03d}"
+        work.mkdir()
+        run = work / "run"
+        shutil.copytree(base_run, run)
+        ctx = Ctx(repo=repo, world=world, work=work, run=run, env=env)
+        argv = case.build(ctx)
+        watched = case.watch(ctx)
+        before = snapshot(watched)
+        rc, out, err, secs = run_cli([str(a) for a in argv], env, work, case.timeout or args.timeout)
+        after = snapshot(watched)
+        changed = [p for p in before if before[p] != after[p]]
+        outcome = classify(case, rc, out, err, changed)
+        results.append({"case": case.name, "group": case.group, "owner": case.owner, "expect": case.expect,
+                        "outcome": outcome, "rc": rc, "seconds": round(secs, 1), "changed": changed,
+                        "message": last_line(err) or last_line(out),
+                        "argv": " ".join(str(a).replace(str(work), "W").replace(str(world), "WORLD").replace(str(repo), ".")
+                                         for a in argv)})
+        print(f"[{i + 1}/{len(cases)}] {outcome:<9} {case.name} ({secs:.0f} s)", file=sys.stderr)
+        if not args.keep:
+            shutil.rmtree(work, ignore_errors=True)
+    counts: dict[str, int] = {}
+    for r in results:
+        counts[r["outcome"]] = counts.get(r["outcome"], 0) + 1
+    print("| # | case | group | outcome | exit | message |")
+    print("|--:|---|---|---|--:|---|")
+    for i, r in enumerate(results, 1):
+        msg = r["message"].replace("|", "\\|")
+        owner = f" ({r['owner']}'s)" if r["owner"] else ""
+        print(f"| {i} | {r['case']}{owner} | {r['group']} | {r['outcome']} | {r['rc']} | {msg} |")
+    print()
+    print("counts: " + ", ".join(f"{k} {counts[k]}" for k in ("clear", "traceback", "silent", "partial", "hang") if k in counts)
+          + f" (of {len(results)})")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"repo": str(repo), "counts": counts, "results": results}, indent=1))
+    if not args.keep:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
