@@ -283,8 +283,6 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
     _warn_empty_rows(sweep)
     trials = sweep.trials
     plans = {t.name: _trial_cmds(t, out / t.name) for t in trials}
-    _validate_trials(path, trials, plans)  # every trial's recipe, before the first one starts
-    out.mkdir(parents=True, exist_ok=True)
     todo = [t for t in trials if plans[t.name]]
     for t in trials:
         state = "done, skipped" if t not in todo else "to run"
@@ -297,6 +295,8 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
                   f"runs now live in {out / t.name}: move it there to reuse it", file=sys.stderr)
     if dry_run:
         return out
+    _validate_trials(path, trials, plans)  # every trial's recipe, before the first one starts
+    out.mkdir(parents=True, exist_ok=True)
     running: dict[str, tuple[subprocess.Popen, list[list[str]], object]] = {}
     # seed-major: every row has a first seed's result before any row gets its second
     queue = sorted(todo, key=lambda t: (sweep.seeds or [None]).index(t.seed))
