@@ -63,6 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
         _add_run_args(p, "last|best|PATH (required); `untrained`: the freshly initialised network of the "
                       "recipe (the starting point of `tho fit` with the same seed)", target_required=False)
         p.add_argument("--out", default=None, help="where to write results (default RUN_DIR/<verb>)")
+        if verb == "test":
+            p.add_argument("--protocols", default=None, metavar="all|NAME[,NAME...]",
+                           help="also score these evaluation protocols in the same pass (tho, vistracker, window, "
+                           "chore, cari4d; `all`): one table, every protocol's numbers and version in results.json")
+            p.add_argument("--plausibility", action="store_true",
+                           help="also compute penetration, contact precision/recall, floating and foot skating")
 
     p = sub.add_parser("config", help="print the resolved recipe", description="Load, inherit, override and "
                        "validate a recipe, then print it as YAML.")
@@ -268,11 +274,38 @@ def _load_for_eval(args, verb: str):
     return cfg, dm, model, out
 
 
+def _protocol_overrides(args) -> None:
+    """`--protocols` / `--plausibility` as recipe overrides (checked here: one clear line)."""
+    if getattr(args, "protocols", None):
+        from .metrics.protocols import resolve_protocols
+
+        try:
+            names = [p.name for p in resolve_protocols(args.protocols)]
+        except ValueError as exc:
+            raise SystemExit(f"tho test --protocols: {exc}") from None
+        args.overrides = [*args.overrides, f"eval.protocols=[{','.join(names)}]"]
+    if getattr(args, "plausibility", False):
+        args.overrides = [*args.overrides, "eval.plausibility=true"]
+
+
+def _check_protocol_needs(cfg, model) -> None:
+    """VisTracker poses every subject with the male model: the body model must have it."""
+    if "h_male" in model.test_metrics.needs and "male" not in model.body_model.genders:
+        raise SystemExit(
+            f"tho test: the vistracker protocol poses every subject with the male body model, but "
+            f"body_model.genders is {list(model.body_model.genders)}; add male (body_model.genders=[male,...]) "
+            "or leave vistracker out of eval.protocol / --protocols"
+        )
+
+
 def cmd_eval(args) -> int:
     from .trainer import build_trainer
 
     verb = args.verb
+    _protocol_overrides(args)
     cfg, dm, model, out = _load_for_eval(args, verb)
+    if verb == "test":
+        _check_protocol_needs(cfg, model)
     trainer = build_trainer(cfg, out, for_eval=True)
     if verb == "validate":
         metrics = trainer.validate(model, datamodule=dm)
@@ -286,8 +319,10 @@ def cmd_eval(args) -> int:
         res = model.test_results
         name = (cfg.get("run") or {}).get("name") or "THO"
         table = write_results(out, res["summary"], res["per_sequence"], res["per_category"],
-                              meta={"ckpt": args.ckpt, "protocol": model.eval_cfg.protocol,
-                                    "method": name, "dataset": cfg.data.name})
+                              meta={"ckpt": args.ckpt, "protocol": model.test_metrics.protocols[0].name,
+                                    "protocol_version": model.test_metrics.protocols[0].version,
+                                    "method": name, "dataset": cfg.data.name},
+                              protocols=res.get("all"))
         print(table)
         print(f"[tho] results written to {out}")
     return 0

@@ -102,12 +102,16 @@ def format_table(
     return "\n".join(lines) + "\n"
 
 
-def _csv(rows: list[dict[str, Any]], ident: tuple[str, ...]) -> str:
+def _csv(rows: list[dict[str, Any]], ident: tuple[str, ...], extra: Sequence[Mapping[str, Any]] = (),
+         extra_keys: Sequence[str] = ()) -> str:
+    """``extra``: rows (same order) holding ``extra_keys`` columns (``<protocol>/<metric>``)."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow([*ident, *METRIC_KEYS])
-    for row in rows:
-        writer.writerow([row[k] for k in ident] + ["" if row[k] is None else repr(row[k]) for k in METRIC_KEYS])
+    writer.writerow([*ident, *METRIC_KEYS, *extra_keys])
+    for i, row in enumerate(rows):
+        more = [extra[i].get(k) for k in extra_keys] if extra_keys else []
+        writer.writerow([row[k] for k in ident] + ["" if v is None else repr(v) for v in
+                                                   [row[k] for k in METRIC_KEYS] + more])
     return buf.getvalue()
 
 
@@ -117,6 +121,7 @@ def write_results(
     per_sequence: Sequence[Mapping[str, Any]],
     per_category: Sequence[Mapping[str, Any]],
     meta: Mapping[str, Any] | None = None,
+    protocols: Mapping[str, Any] | None = None,
 ) -> str:
     """Write results.json, per_sequence.csv, per_category.csv and table.md; return the table.
 
@@ -127,6 +132,10 @@ def write_results(
         per_category: rows with ``category``, ``sequences``, ``frames`` and the metrics.
         meta: JSON-serialisable facts about the run (``method`` labels the table row; ``dataset``,
             ``protocol``, ``ckpt`` ... are recorded and shown in the caption).
+        protocols: every protocol's records (``THOSystem.test_results["all"]``, see
+            :mod:`tho.evaluation_protocols`): adds the ``protocols`` (names, versions, sources,
+            numbers) and ``plausibility`` sections to results.json, their columns to the CSVs
+            (rows in the same order as ``per_sequence`` / ``per_category``) and their table.
     """
     meta = dict(meta or {})
     clean_summary = _metrics(summary, "summary")
@@ -146,6 +155,12 @@ def write_results(
         if part
     )
     table = format_table({str(meta.get("method", "THO")): clean_summary}, title=caption)
+    multi: dict[str, Any] = {}
+    if protocols is not None:
+        from .evaluation_protocols import protocol_sections
+
+        multi = protocol_sections(protocols, str(meta.get("protocol", "")))
+        table += "\nEvery protocol on the same predictions\n\n" + multi["table"]
     try:
         results = json.dumps(
             {
@@ -156,7 +171,9 @@ def write_results(
                 "meta": meta,
                 "per_category": cat_rows,
                 "per_sequence": seq_rows,
-            },
+            }
+            | ({"protocols": multi["protocols"]} if multi else {})
+            | ({"plausibility": multi["plausibility"]} if "plausibility" in multi else {}),
             indent=2,
             allow_nan=False,
         )
@@ -164,8 +181,10 @@ def write_results(
         raise ValueError(f"results are not JSON-serialisable ({exc}); check meta") from exc
     contents = {
         "results.json": results + "\n",
-        "per_sequence.csv": _csv(seq_rows, ("sequence", "category", "frames")),
-        "per_category.csv": _csv(cat_rows, ("category", "sequences", "frames")),
+        "per_sequence.csv": _csv(seq_rows, ("sequence", "category", "frames"),
+                                 protocols["per_sequence"] if multi else (), multi.get("extra_columns", ())),
+        "per_category.csv": _csv(cat_rows, ("category", "sequences", "frames"),
+                                 protocols["per_category"] if multi else (), multi.get("extra_columns", ())),
         "table.md": table,
     }
 

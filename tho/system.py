@@ -21,7 +21,16 @@ from omegaconf import DictConfig, OmegaConf
 from . import registry
 from .config import OptimConfig, from_container, section
 from .geometry import apply_rigid
+from .body_model import gender_index
 from .losses import LossConfig, mesh_edges, tho_loss
+
+
+def primary(values: dict, metrics, keep_ident: bool = False) -> dict:
+    """The primary protocol's metrics of ``values`` under their plain names (``cd_h``, ...)."""
+    prefix = metrics.protocols[0].name + "/"
+    out = {k: v for k, v in values.items() if "/" not in k} if keep_ident else {}
+    out |= {k[len(prefix):]: (float(v) if v is not None else None) for k, v in values.items() if k.startswith(prefix)}
+    return out
 
 
 def _as_dict(recipe: Any) -> dict:
@@ -36,7 +45,8 @@ class THOSystem(L.LightningModule):
         recipe = _as_dict(recipe)
         self.save_hyperparameters({"recipe": recipe})
         self.cfg = from_container(recipe, validate=True)
-        from .metrics import HOIMetrics, MetricsConfig
+        from .metrics import MetricsConfig
+        from .metrics.protocol_metrics import ProtocolMetrics
         from .model.thonet import build_thonet
 
         self.body_model = registry.build("body_model", self.cfg.body_model, path="body_model")
@@ -45,8 +55,11 @@ class THOSystem(L.LightningModule):
         self.optim_cfg = section(self.cfg, "optim", OptimConfig)
         self.eval_cfg = section(self.cfg, "eval", MetricsConfig)
         self.register_buffer("human_edges", mesh_edges(self.body_model.faces.long()), persistent=False)
-        self.val_metrics = HOIMetrics.from_config(self.eval_cfg)
-        self.test_metrics = HOIMetrics.from_config(self.eval_cfg)
+        # validation scores the primary protocol only; `tho test` every protocol of the recipe
+        val_cfg = section(self.cfg, "eval", MetricsConfig)
+        val_cfg.plausibility = False
+        self.val_metrics = ProtocolMetrics.from_config(val_cfg, protocols=[])
+        self.test_metrics = ProtocolMetrics.from_config(self.eval_cfg)
         self.test_results: dict | None = None
 
     # ------------------------------------------------------------------ forward
@@ -109,26 +122,48 @@ class THOSystem(L.LightningModule):
         return total
 
     # ------------------------------------------------------------------ evaluation
+    def _male_bodies(self, batch: dict, out: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """Predicted and ground-truth bodies posed with the male model (VisTracker's protocol)."""
+        male = torch.full_like(batch["gender"], gender_index("male"))
+        ph = self.body_model(
+            out["pred_global_orient"], out["pred_body_pose"], out["pred_betas"], out["pred_transl"], male
+        )
+        gh = self.body_model(
+            batch["gt_global_orient"], batch["gt_body_pose"], batch["gt_betas"], batch["gt_transl"], male,
+            hand_pose=batch.get("gt_hand_pose"),
+        )
+        return ph.vertices, gh.vertices
+
     def _eval_step(self, batch: dict, metrics) -> dict:
+        from .metrics.plausibility import FOOT_JOINTS
+        from .metrics.protocols import HOISequence
+
         out = self(batch)
         pred, gt = self.meshes(batch, out)
         if gt is None:
             raise ValueError(f"sequence {batch['seq_name'][0]} has no ground truth; cannot evaluate")
         faces_h = self.body_model.faces
+        male = self._male_bodies(batch, out) if "h_male" in metrics.needs else None
+        feet = list(FOOT_JOINTS)
         for b in range(batch["mask"].shape[0]):
             m = batch["mask"][b]
             vo = batch["obj_verts_mask"][b]
             fo = batch["obj_faces"][b][batch["obj_faces_mask"][b]]
-            metrics.update(
+            seq = HOISequence(
                 pred["verts_h"][b][m].float(),
                 gt["verts_h"][b][m].float(),
                 faces_h,
                 pred["verts_o"][b][m][:, vo].float(),
                 gt["verts_o"][b][m][:, vo].float(),
                 fo,
-                seq_name=batch["seq_name"][b],
+                name=batch["seq_name"][b],
                 category=batch["category"][b],
+                pred_transl_h=pred["transl"][b][m].float(),
+                gt_transl_h=gt["transl"][b][m].float(),
+                pred_h_male=None if male is None else male[0][b][m].float(),
+                gt_h_male=None if male is None else male[1][b][m].float(),
             )
+            metrics.update(seq, pred["joints"][b][m][:, feet].float(), gt["joints"][b][m][:, feet].float())
         return {"pred": pred, "gt": gt}
 
     def validation_step(self, batch: dict, batch_idx: int) -> dict:
@@ -136,7 +171,7 @@ class THOSystem(L.LightningModule):
         return self._eval_step(batch, self.val_metrics)
 
     def on_validation_epoch_end(self) -> None:
-        values = self.val_metrics.compute()
+        values = primary(self.val_metrics.compute(), self.val_metrics)
         for k, v in values.items():
             self.log(f"val/{k}", v, sync_dist=False, prog_bar=k in ("cd_c", "v2v"))
         self.val_metrics.reset()
@@ -145,11 +180,16 @@ class THOSystem(L.LightningModule):
         self._eval_step(batch, self.test_metrics)
 
     def on_test_epoch_end(self) -> None:
-        summary = self.test_metrics.compute()
+        metrics = self.test_metrics
+        values = metrics.compute()
+        per_sequence, per_category = metrics.per_sequence(), metrics.per_category()
+        summary = primary(values, metrics)
         self.test_results = {
-            "summary": {k: float(v) for k, v in summary.items()},
-            "per_sequence": self.test_metrics.per_sequence(),
-            "per_category": self.test_metrics.per_category(),
+            "summary": summary,
+            "per_sequence": [primary(r, metrics, keep_ident=True) for r in per_sequence],
+            "per_category": [primary(r, metrics, keep_ident=True) for r in per_category],
+            "all": {"summary": values, "per_sequence": per_sequence, "per_category": per_category,
+                    "protocols": metrics.describe(), "plausibility": metrics.plausibility},
         }
         for k, v in summary.items():
             self.log(f"test/{k}", v, sync_dist=False)
