@@ -72,8 +72,8 @@ def test_tho_test_all_protocols_one_pass(tiny_world, tmp_path):
 def test_unknown_protocol_is_one_clear_line(tiny_world, tmp_path):
     r = run_tho("test", str(DEMO), *tiny_overrides(tiny_world, tmp_path / "run"), "--ckpt", "untrained",
                 "--protocols", "tho,visttracker", "--out", str(tmp_path / "t"), check=False)
-    assert r.returncode != 0 and "Traceback" not in r.stderr
-    assert "unknown evaluation protocol 'visttracker'" in r.stderr
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "unknown evaluation protocol 'visttracker'" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "t").exists()
 
 
@@ -85,7 +85,9 @@ def test_vistracker_without_a_male_model_is_one_clear_line():
 
     model = SimpleNamespace(test_metrics=ProtocolMetrics(["tho", "vistracker"]),
                             body_model=SimpleNamespace(genders=("female", "neutral")))
-    with pytest.raises(SystemExit, match="vistracker protocol poses every subject with the male body model"):
+    from tho.errors import UserError
+
+    with pytest.raises(UserError, match="vistracker protocol poses every subject with the male body model"):
         _check_protocol_needs(None, model)
     model.body_model.genders = ("male", "female")
     _check_protocol_needs(None, model)

@@ -277,12 +277,13 @@ def _load_for_eval(args, verb: str):
 def _protocol_overrides(args) -> None:
     """`--protocols` / `--plausibility` as recipe overrides (checked here: one clear line)."""
     if getattr(args, "protocols", None):
+        from .errors import UserError
         from .metrics.protocols import resolve_protocols
 
         try:
             names = [p.name for p in resolve_protocols(args.protocols)]
         except ValueError as exc:
-            raise SystemExit(f"tho test --protocols: {exc}") from None
+            raise UserError(f"--protocols: {exc}") from None
         args.overrides = [*args.overrides, f"eval.protocols=[{','.join(names)}]"]
     if getattr(args, "plausibility", False):
         args.overrides = [*args.overrides, "eval.plausibility=true"]
@@ -290,9 +291,11 @@ def _protocol_overrides(args) -> None:
 
 def _check_protocol_needs(cfg, model) -> None:
     """VisTracker poses every subject with the male model: the body model must have it."""
+    from .errors import UserError
+
     if "h_male" in model.test_metrics.needs and "male" not in model.body_model.genders:
-        raise SystemExit(
-            f"tho test: the vistracker protocol poses every subject with the male body model, but "
+        raise UserError(
+            f"the vistracker protocol poses every subject with the male body model, but "
             f"body_model.genders is {list(model.body_model.genders)}; add male (body_model.genders=[male,...]) "
             "or leave vistracker out of eval.protocol / --protocols"
         )
