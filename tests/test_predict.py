@@ -25,6 +25,8 @@ from tho.predict import add_predict_args, run_predict
 from tho.predict.writers import NPZ_KEYS, STAGING
 from tho.system import THOSystem
 from tho.vis import video as video_module
+from tho.vis.legend import draw_legend
+from tho.vis.overlay import legend_entries
 from tho.vis.raster import concat_meshes, rasterize
 from tho.vis.video import VideoWriter
 
@@ -119,7 +121,15 @@ def test_predict_a_synthetic_sequence_end_to_end(world, ckpt, sequence, tmp_path
     verts, faces, _ = concat_meshes([(human[0], ply_h.faces), (obj[0], npz["obj_template_faces"])])
     drawn = rasterize(verts, faces, npz["K"], TINY_WORLD["width"], TINY_WORLD["height"]).face_index >= 0
     change = np.abs(overlay[0].astype(float) - frame).mean(axis=2)
-    assert drawn.sum() > 50 and change[drawn].mean() > 5 * change[~drawn].mean()
+    # elsewhere the frame is unchanged, but for the legend and the ground truth's outlines
+    calm = ~drawn
+    _, (x0, y0, x1, y1) = draw_legend(frame, legend_entries(True))
+    calm[y0:y1, x0:x1] = False
+    fdir = world / "sequences" / sequence / str(npz["frame_ids"][0])
+    for mask in ("k1.person_mask.png", "k1.obj_rend_full.png"):
+        gt = (cv2.imread(str(fdir / mask), cv2.IMREAD_GRAYSCALE) > 127).astype(np.uint8)
+        calm &= cv2.dilate(gt, np.ones((7, 7), np.uint8)) == 0
+    assert drawn.sum() > 50 and change[drawn].mean() > 5 * change[calm].mean()
 
     for name in ("contact_heatmap.png", "trajectories.png"):
         image = cv2.imread(str(out / name))

@@ -40,6 +40,22 @@ def pelvis_joints(
     return np.concatenate(out).astype(np.float32)
 
 
+@torch.no_grad()
+def record_gt_vertices(body_model: torch.nn.Module, record: SequenceRecord) -> np.ndarray:
+    """Ground-truth body vertices ``[T, V, 3]`` of ``record`` (hands included when annotated)."""
+    gt = record.gt
+    g = torch.tensor([gender_index(record.gender)])
+    out = []
+    for s in range(0, len(gt.transl), BODY_CHUNK):
+        part = [
+            torch.from_numpy(np.ascontiguousarray(x[s : s + BODY_CHUNK], dtype=np.float32))[None]
+            for x in (gt.global_orient, gt.body_pose, gt.betas, gt.transl)
+        ]
+        hand = None if gt.hand_pose is None else torch.from_numpy(np.ascontiguousarray(gt.hand_pose[s : s + BODY_CHUNK]))[None]
+        out.append(body_model(*part, g, hand).vertices[0].float().numpy())
+    return np.concatenate(out).astype(np.float32)
+
+
 def record_gt_pelvis(body_model: torch.nn.Module, record: SequenceRecord) -> np.ndarray:
     """Ground-truth pelvis ``[T, 3]`` of ``record`` (which must have ground truth)."""
     gt = record.gt

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from tho.data import ObjectTemplate, collate
-from tho.data.body import record_gt_pelvis
+from tho.data.body import record_gt_pelvis, record_gt_vertices
 from tho.inference import predict_chunked
 from tho.vis.contact import token_contact
 
@@ -46,7 +46,8 @@ class Prediction:
     (``human_faces [F, 3]``). Object: ``obj_R [T, 3, 3]``, ``obj_T [T, 3]`` applied to the
     centred ``template``, giving ``obj_vertices [T, Vo, 3]``; the vertex encoder's
     initialisation ``init_obj_R``, ``init_obj_T``. The human prior (``prior``: its parameters and
-    ``pelvis [T, 3]``); ground truth ``gt_pelvis``, ``gt_obj_T`` when the sequence has it.
+    ``pelvis [T, 3]``); ground truth ``gt_pelvis``, ``gt_obj_T`` and the meshes ``gt_vertices
+    [T, V, 3]``, ``gt_obj_vertices [T, Vo, 3]`` when the sequence has it.
     ``contact [T, N_h]``: HI attention per human token (vertex ``token_indices [N_h]``), or None.
     """
 
@@ -75,6 +76,8 @@ class Prediction:
     contact: Optional[np.ndarray] = None
     gt_pelvis: Optional[np.ndarray] = None
     gt_obj_T: Optional[np.ndarray] = None
+    gt_vertices: Optional[np.ndarray] = None
+    gt_obj_vertices: Optional[np.ndarray] = None
 
     def __len__(self) -> int:
         return len(self.frame_ids)
@@ -122,10 +125,12 @@ def predict_sequence(
     out = {k: np.concatenate(v).astype(np.float32) for k, v in parts.items()}
 
     prior = inp.dataset.sequence_prior(0)
-    gt_pelvis = gt_obj_T = None
+    gt_pelvis = gt_obj_T = gt_vertices = gt_obj_vertices = None
     if record.gt is not None:
         gt_pelvis = record_gt_pelvis(inp.dataset.body_model, record)
         gt_obj_T = record.gt.obj_T
+        gt_vertices = record_gt_vertices(inp.dataset.body_model, record)
+        gt_obj_vertices = (inp.template.verts[None] @ record.gt.obj_R.transpose(0, 2, 1) + gt_obj_T[:, None]).astype(np.float32)
     return Prediction(
         name=record.name,
         category=record.category,
@@ -141,5 +146,7 @@ def predict_sequence(
         contact=np.concatenate(contact) if contact else None,
         gt_pelvis=gt_pelvis,
         gt_obj_T=gt_obj_T,
+        gt_vertices=gt_vertices,
+        gt_obj_vertices=gt_obj_vertices,
         **out,
     )

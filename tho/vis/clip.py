@@ -1,7 +1,8 @@
 """A short overlay clip of one sequence, drawn on the interaction-centric crops the network saw.
 
-Each frame shows the crop twice, side by side: the ground-truth meshes (left, when given) and the
-prediction (right), rendered with the crop's intrinsics ``K_crop``, so the clip needs nothing but
+Each frame shows the crop twice, side by side: the ground-truth meshes (left, when given, in the
+ground truth's green and yellow) and the prediction (right, light blue and magenta), each panel
+named in its corner, rendered with the crop's intrinsics ``K_crop``, so the clip needs nothing but
 the batch and works for every crop mode (``mode: full`` crops are the resized frames).
 """
 
@@ -11,7 +12,8 @@ from typing import Optional
 
 import numpy as np
 
-from .render import HUMAN_COLOR, OBJECT_COLOR, Mesh, render_meshes
+from .legend import draw_caption
+from .render import GT_HUMAN_COLOR, GT_OBJECT_COLOR, HUMAN_COLOR, OBJECT_COLOR, Mesh, render_meshes
 
 ALPHA = 0.75
 
@@ -41,10 +43,14 @@ def overlay_clip(
     for t in range(T):
         rgb = np.ascontiguousarray(crops[t, :3].transpose(1, 2, 0))
         panels = []
-        for verts_h, verts_o in ((gt_h, gt_o), (pred_h, pred_o)):
+        for name, verts_h, verts_o, colors in (
+            ("ground truth", gt_h, gt_o, (GT_HUMAN_COLOR, GT_OBJECT_COLOR)),
+            ("prediction", pred_h, pred_o, (HUMAN_COLOR, OBJECT_COLOR)),
+        ):
             if verts_h is None:
                 continue
-            meshes = [Mesh(verts_h[t], faces_h, HUMAN_COLOR), Mesh(verts_o[t], faces_o, OBJECT_COLOR)]
-            panels.append(render_meshes(meshes, K_crop[t], W, H, background=rgb, alpha=ALPHA))
+            meshes = [Mesh(verts_h[t], faces_h, colors[0]), Mesh(verts_o[t], faces_o, colors[1])]
+            panel = render_meshes(meshes, K_crop[t], W, H, background=rgb, alpha=ALPHA)
+            panels.append(draw_caption(panel, [name]))
         frames.append(np.concatenate(panels, axis=1))
     return np.stack(frames)
