@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--width", type=int, default=320)
     ps.add_argument("--height", type=int, default=240)
     ps.add_argument("--workers", type=int, default=2)
+    ps.add_argument("--template", action="append", default=[], metavar="NAME=PATH[,up=z][,scale=S]",
+                    help="render a new object category NAME from a mesh file into the world (repeatable); up: the "
+                    "file's axis that points up (default y: THO's convention), scale: file units -> metres")
     pc = dsub.add_parser("check", help="validate a dataset tree", description="Validate a BEHAVE or InterCap tree "
                          "and print what is missing or inconsistent; non-zero exit when unusable.")
     pc.add_argument("root")
@@ -365,11 +368,21 @@ def cmd_plugins(args) -> int:
 
 def cmd_data(args) -> int:
     if args.data_verb == "synth":
+        from .data.objects import template_from_spec
         from .synth import generate_world
 
-        path = generate_world(Path(args.out), sequences=args.sequences, frames=args.frames, seed=args.seed,
-                              width=args.width, height=args.height, workers=args.workers)
+        from .errors import UserError
+
+        templates = dict(template_from_spec(spec) for spec in args.template) or None
+        try:
+            path = generate_world(Path(args.out), sequences=args.sequences, frames=args.frames, seed=args.seed,
+                                  width=args.width, height=args.height, workers=args.workers, templates=templates)
+        except ValueError as exc:  # sizes out of range, a template's name or mesh
+            raise UserError(f"tho data synth: {exc}") from None
         print(f"[tho] synthetic world written to {path}")
+        for name in templates or ():
+            print(f"[tho] {name}: read it with data.name=behave data.root={path} after "
+                  f"define_category({name!r}, 'objects/{name}/{name}_f1000.ply') (docs/objects.md)")
         return 0
     if args.data_verb == "prepare":
         from .data.check import prepare_dataset

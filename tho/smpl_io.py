@@ -1,7 +1,7 @@
 """Reading SMPL, SMPL-H and SMPL-X model files (.npz and .pkl) into one normalised dict of arrays.
 
 THO's human branch regresses SMPL-family parameters (paper Sec. 3.3, "Parameter Regression");
-BEHAVE is annotated with SMPL-H, InterCap with SMPL-X (FORMATS.md). The model files are licensed
+BEHAVE is annotated with SMPL-H, InterCap with SMPL-X (docs/datasets.md). The model files are licensed
 and never shipped: the user downloads them and points THO at the folder.
 
 - SMPL: https://smpl.is.tue.mpg.de

@@ -1,6 +1,6 @@
 """SMPL-H (Romero et al. 2017, "extended SMPL+H" of MANO v1.2): 52 joints, 6890 vertices.
 
-BEHAVE's 30 fps fits use it (FORMATS.md): gendered, 10 betas, full finger rotations (no hand
+BEHAVE's 30 fps fits use it (docs/datasets.md): gendered, 10 betas, full finger rotations (no hand
 PCA). Model files: https://mano.is.tue.mpg.de (Downloads: "Extended SMPL+H model"), or the AMASS
 ``smplh`` download. Accepted layouts under ``model_dir``: ``smplh/SMPLH_{MALE,FEMALE,NEUTRAL}
 .pkl|npz`` (smplx library; the MANO files ``SMPLH_male.pkl`` match, letter case is ignored) and

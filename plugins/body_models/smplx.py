@@ -1,6 +1,6 @@
 """SMPL-X (Pavlakos et al. 2019): 55 joints, 10475 vertices.
 
-InterCap's fits and GVHMR's outputs are SMPL-X (FORMATS.md). Model files:
+InterCap's fits and GVHMR's outputs are SMPL-X (docs/datasets.md). Model files:
 https://smpl-x.is.tue.mpg.de; layouts under ``model_dir``: ``smplx/SMPLX_{NEUTRAL,MALE,FEMALE}
 .npz|pkl`` (smplx library) or ``smplx/<gender>/model.npz``. THO drives the 21 body joints and
 the 30 finger joints with full rotations (InterCap's hand PCA is decoded by its datamodule); jaw,

@@ -1,6 +1,6 @@
 """``behave``: the BEHAVE dataset with its 30 fps annotations (Bhatnagar et al. 2022; paper Sec. 4.1).
 
-Layout (FORMATS.md): ``sequences/<seq>/t{seconds:08.3f}/k{v}.color.jpg`` with the masks
+Layout (docs/datasets.md): ``sequences/<seq>/t{seconds:08.3f}/k{v}.color.jpg`` with the masks
 ``k{v}.person_mask.{png,jpg}`` and ``k{v}.obj_rend_mask.{png,jpg}`` (falling back to
 ``k{v}.obj_mask.*``), ``info.json`` per sequence; ``calibs/intrinsics/{v}/calibration.json`` and
 ``calibs/<Date>/config/{v}/config.json``; ``behave-30fps-params-v1/<seq>/smpl_fit_all.npz``

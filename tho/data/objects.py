@@ -1,14 +1,22 @@
 """Object categories and their rigid templates (paper Sec. 3: "given ... a rigid 3D object template").
 
-An :class:`ObjectCategory` names a template file (a path pattern relative to the dataset root),
-its symmetry and scale. Its :meth:`ObjectCategory.template` loads an :class:`ObjectTemplate`:
+An :class:`ObjectCategory` names a template file (a path pattern relative to the dataset root)
+or holds a mesh in memory, with its symmetry, scale and up axis. Its :meth:`ObjectCategory.template` loads an :class:`ObjectTemplate`:
 vertices centred at their mean (the BEHAVE convention ``V = (V_file - mean) @ R.T + T``, see
 ``tho.geometry``), faces, and the ``N_o`` object token points: farthest-point samples of the
 template surface, computed here from any mesh so that a new category needs no hand-made keypoints.
 Vertex order is kept exactly as in the file, because the V2V metric compares vertices one to one.
 
+Template conventions (docs/objects.md): metres (``scale`` converts a file's units), centred at
+the vertex mean when loaded (the file's origin does not matter), and +y up -- the direction the
+object stands along (the synthetic world stands templates upright on +y, and a trained
+network's object pose prior is learnt in that frame). A mesh made z-up (Blender, most CAD
+exports) is turned on definition with ``up="z"`` (:func:`up_rotation`); a dataset's template
+keeps the frame its annotated poses refer to (leave ``up="y"``: the identity).
+
 Categories are ``object`` plugins. :func:`define_category` registers one in a line (the built-ins
-in ``tho_plugins.objects`` do); a recipe-listed module or a package's entry point can call it, or
+in ``tho_plugins.objects`` do), from a file or from a mesh in memory (a ``trimesh.Trimesh`` or
+``(vertices, faces)``); a recipe-listed module or a package's entry point can call it, or
 register its own factory with ``@register("object", "mycat", config=...)`` returning an
 :class:`ObjectCategory`.
 """
@@ -26,8 +34,80 @@ import numpy as np
 import trimesh
 
 Symmetry = Literal["none", "axial", "sphere"]
+Up = Literal["y", "-y", "z", "-z", "x", "-x"]
+# the rotation that turns a file's up axis onto THO's +y (a quarter or half turn, det +1)
+UP_ROTATIONS = {
+    "y": ((1, 0, 0), (0, 1, 0), (0, 0, 1)),
+    "-y": ((1, 0, 0), (0, -1, 0), (0, 0, -1)),  # half turn about x
+    "z": ((1, 0, 0), (0, 0, 1), (0, -1, 0)),  # quarter turn about x: z -> y, y -> -z
+    "-z": ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
+    "x": ((0, -1, 0), (1, 0, 0), (0, 0, 1)),  # quarter turn about z: x -> y, y -> -x
+    "-x": ((0, 1, 0), (-1, 0, 0), (0, 0, 1)),
+}
 SURFACE_SAMPLES = 4096  # dense area-uniform samples the token points are chosen from
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb")
+
+
+def up_rotation(up: str) -> np.ndarray:
+    """``[3, 3]`` rotation taking the axis ``up`` (``y``, ``-y``, ``z``, ``-z``, ``x``, ``-x``) of a
+    mesh file onto THO's +y: ``verts @ up_rotation(up).T``."""
+    if up not in UP_ROTATIONS:
+        raise ValueError(f"unknown up axis {up!r}; expected one of {', '.join(UP_ROTATIONS)} (the file's axis that points up)")
+    return np.asarray(UP_ROTATIONS[up], dtype=np.float64)
+
+
+def orient_template(verts: np.ndarray, *, up: str = "y", scale: float = 1.0) -> np.ndarray:
+    """A mesh file's vertices ``[V, 3]`` in THO's template convention: metres (times ``scale``),
+    +y up (the file's ``up`` axis turned onto it). Not centred (:meth:`ObjectTemplate.from_mesh`
+    centres)."""
+    return (np.asarray(verts, dtype=np.float64) * scale) @ up_rotation(up).T
+
+
+def mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices [V, 3], faces [F, 3])`` of a ``trimesh.Trimesh`` (or anything with ``vertices``
+    and ``faces``) or of a ``(vertices, faces)`` pair."""
+    if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
+        return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+    try:
+        verts, faces = mesh
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"a template mesh must be a trimesh.Trimesh or a (vertices [V, 3], faces [F, 3]) pair, got {type(mesh).__name__}"
+        ) from None
+    return np.asarray(verts, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+
+
+def template_from_spec(spec: str) -> tuple[str, tuple[np.ndarray, np.ndarray]]:
+    """``NAME=PATH[,up=AXIS][,scale=S]`` (``tho data synth --template``) -> ``(NAME, (vertices,
+    faces))`` in THO's convention (metres, +y up); errors say which part is wrong."""
+    from tho.errors import UserError
+
+    form = "NAME=PATH[,up=y|z|-z|x|...][,scale=S], e.g. bottle=meshes/bottle.ply,up=z"
+    name, sep, rest = spec.partition("=")
+    if not sep or not name or not rest:
+        raise UserError(f"--template {spec!r}: expected {form}")
+    path, *options = rest.split(",")
+    keys = {}
+    for opt in options:
+        key, sep, value = opt.partition("=")
+        if not sep or key not in ("up", "scale"):
+            raise UserError(f"--template {spec!r}: unknown option {opt!r}; expected {form}")
+        keys[key] = value
+    try:
+        scale = float(keys.get("scale", 1.0))
+        up_rotation(keys.get("up", "y"))
+    except ValueError as exc:
+        raise UserError(f"--template {spec!r}: {exc}") from None
+    if not Path(path).is_file():
+        raise UserError(f"--template {spec!r}: mesh file {path} not found")
+    try:
+        mesh = trimesh.load(path, process=False, force="mesh")
+    except Exception as exc:  # noqa: BLE001 -- trimesh raises many types; say which file
+        raise UserError(f"--template {spec!r}: cannot read {path} ({exc})") from None
+    verts, faces = mesh_arrays(mesh)
+    if len(faces) == 0:
+        raise UserError(f"--template {spec!r}: {path} has no triangles (a point cloud?); give a triangle mesh")
+    return name, (orient_template(verts, up=keys.get("up", "y"), scale=scale), faces)
 
 
 def farthest_point_sampling(points: np.ndarray, k: int, start: Optional[int] = None) -> np.ndarray:
@@ -98,11 +178,15 @@ class ObjectTemplate:
         symmetry: str = "none",
         symmetry_axis: Optional[tuple[float, float, float]] = None,
         path: str = "",
+        up: str = "y",
     ) -> ObjectTemplate:
-        """Centre ``verts [V, 3]`` (times ``scale``) and compute the token points."""
-        verts = np.asarray(verts, dtype=np.float64) * scale
+        """Centre ``verts [V, 3]`` (times ``scale``, the file's ``up`` axis turned onto +y) and
+        compute the token points. A given ``symmetry_axis`` is in the file's frame too."""
         faces = np.asarray(faces, dtype=np.int64)
         where = f" ({path})" if path else ""
+        verts = np.asarray(verts, dtype=np.float64)
+        if verts.ndim == 2 and verts.shape[1] == 3:
+            verts = orient_template(verts, up=up, scale=scale)
         if verts.ndim != 2 or verts.shape[1] != 3 or len(verts) == 0:
             raise ValueError(f"object template {name!r}{where}: vertices must be [V, 3], got {verts.shape}")
         if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
@@ -123,7 +207,7 @@ class ObjectTemplate:
             axis = (
                 symmetry_axis_of(samples)
                 if symmetry_axis is None
-                else np.asarray(symmetry_axis, np.float32) / np.linalg.norm(symmetry_axis)
+                else (up_rotation(up) @ np.asarray(symmetry_axis, np.float64) / np.linalg.norm(symmetry_axis)).astype(np.float32)
             )
         return cls(
             name=name,
@@ -159,9 +243,10 @@ def _load_cached(path: str, mtime: int, kwargs: tuple) -> ObjectTemplate:
 class ObjectCategory:
     """A rigid object category: where its template lies and how to treat it.
 
-    ``template_path`` is relative to the dataset root (or absolute); ``symmetry`` is ``none``,
+    ``template_path`` is relative to the dataset root (or absolute); empty when the category
+    holds its template as ``mesh`` ``(vertices, faces)`` in memory. ``symmetry`` is ``none``,
     ``axial`` (axis from ``symmetry_axis`` or estimated from the template) or ``sphere``;
-    ``scale`` converts the file's units to metres.
+    ``scale`` converts the file's units to metres; ``up`` is the file's axis that points up.
     """
 
     name: str
@@ -169,13 +254,21 @@ class ObjectCategory:
     symmetry: Symmetry = "none"
     scale: float = 1.0
     symmetry_axis: Optional[tuple[float, float, float]] = None
+    up: Up = "y"
+    mesh: Optional[tuple[np.ndarray, np.ndarray]] = dataclasses.field(default=None, compare=False, repr=False)
 
     def template_file(self, root: str | os.PathLike) -> Path:
         path = Path(self.template_path)
         return path if path.is_absolute() else Path(root) / path
 
     def template(self, root: str | os.PathLike, num_points: int = 64) -> ObjectTemplate:
-        """Load the centred template of this category from the dataset ``root``."""
+        """Load the centred template of this category from the dataset ``root`` (or its mesh)."""
+        options = dict(name=self.name, scale=self.scale, symmetry=self.symmetry, symmetry_axis=self.symmetry_axis, up=self.up)
+        if not self.template_path:
+            if self.mesh is None:
+                raise ValueError(f"object category {self.name!r} has neither a template file nor a mesh; "
+                                 f"set data.objects.{self.name}.template to the template's path")
+            return ObjectTemplate.from_mesh(*self.mesh, num_points=num_points, path=f"<mesh of {self.name}>", **options)
         path = self.template_file(root)
         if not path.is_file():
             folder = path.parent
@@ -188,48 +281,57 @@ class ObjectCategory:
                 f"object category {self.name!r}: template {path} not found.{hint} "
                 f"Set the category's 'template' option (relative to the dataset root) to the right file."
             )
-        return ObjectTemplate.load(
-            path,
-            num_points=num_points,
-            name=self.name,
-            scale=self.scale,
-            symmetry=self.symmetry,
-            symmetry_axis=self.symmetry_axis,
-        )
+        return ObjectTemplate.load(path, num_points=num_points, **options)
 
 
 def make_category(cfg) -> ObjectCategory:
-    """An object category with a template file, symmetry and scale (see ``define_category``)."""
-    return ObjectCategory(cfg.category, cfg.template, cfg.symmetry, cfg.scale, cfg.symmetry_axis)
+    """An object category with a template file or mesh, symmetry, scale and up axis (see ``define_category``)."""
+    mesh = getattr(type(cfg), "mesh", None) if not cfg.template else None  # a recipe's file wins
+    return ObjectCategory(cfg.category, cfg.template, cfg.symmetry, cfg.scale, cfg.symmetry_axis, cfg.up, mesh)
 
 
 def define_category(
     name: str,
-    template: str,
+    template,
     *,
     symmetry: Symmetry = "none",
     scale: float = 1.0,
     symmetry_axis: Optional[tuple[float, float, float]] = None,
+    up: Up = "y",
     module: str = "",
 ) -> type:
     """Register the ``object`` plugin ``name``; returns its config dataclass.
 
-    The config's fields (``template``, ``symmetry``, ``scale``, ``symmetry_axis``) default to the
-    arguments, so a recipe may override any of them under ``data.objects.<name>``.
+    ``template``: a mesh file's path (relative to the dataset root, or absolute), or a mesh in
+    memory: a ``trimesh.Trimesh`` or ``(vertices [V, 3], faces [F, 3])`` (in the file's units
+    and axes). ``up``: the mesh's axis that points up (``"z"`` for a z-up export), turned onto
+    THO's +y; ``scale``: its units -> metres. The config's fields (``template``, ``symmetry``,
+    ``scale``, ``symmetry_axis``, ``up``) default to the arguments, so a recipe may override any
+    of them under ``data.objects.<name>``; a category defined from a mesh has ``template: ""``
+    (a recipe may still point it at a file).
     """
     from tho.registry import register
 
+    mesh = None
+    if not isinstance(template, (str, os.PathLike)):
+        mesh = mesh_arrays(template)
+        ObjectTemplate.from_mesh(*mesh, num_points=1, name=name, scale=scale, up=up)  # fail here, not in training
+        template = ""
+    up_rotation(up)  # a clear error for an unknown axis now
     config = dataclasses.make_dataclass(
         "".join(p.capitalize() for p in name.split("_")) + "ObjectConfig",
         [
-            ("template", str, dataclasses.field(default=template)),
+            ("template", str, dataclasses.field(default=str(template))),
             ("symmetry", Symmetry, dataclasses.field(default=symmetry)),
             ("scale", float, dataclasses.field(default=scale)),
             ("symmetry_axis", Optional[tuple[float, float, float]], dataclasses.field(default=symmetry_axis)),
+            ("up", Up, dataclasses.field(default=up)),
         ],
         namespace={
             "category": name,
-            "__doc__": f"Object category {name!r}: template path relative to the dataset root.",
+            "mesh": mesh,  # a class attribute, not a recipe key
+            "__doc__": f"Object category {name!r}: template path relative to the dataset root"
+            + (" (default: a mesh given in memory)." if mesh is not None else "."),
         },
     )
     config.__module__ = module or __name__

@@ -1,4 +1,4 @@
-"""Train/test split files, in the two formats of the field (FORMATS.md, "Split").
+"""Train/test split files, in the two formats of the field (docs/datasets.md, BEHAVE "Split").
 
 - ``{"train": [...], "test": [...]}`` (BEHAVE's ``split.json``, the synthetic world's);
 - ``{"seqs": [...]}`` (VisTracker's ``behave-test-30fps.json``): the listed sequences are the test

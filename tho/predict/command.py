@@ -33,6 +33,8 @@ def add_predict_args(parser: argparse.ArgumentParser) -> None:
                         "or MASKS/human/<frame>.png + MASKS/object/<frame>.png")
     parser.add_argument("--object", metavar="CATEGORY|MESH", help="a registered object category (e.g. chairwood) or a template mesh file")
     parser.add_argument("--object-scale", type=float, default=1.0, help="template file units -> metres (default 1)")
+    parser.add_argument("--object-up", choices=["y", "-y", "z", "-z", "x", "-x"], default="y",
+                        help="the template file's axis that points up (default y: THO's convention; z for a z-up export)")
     parser.add_argument("--gvhmr", metavar="FILE", help="GVHMR's hmr4d_results.pt for this video (static camera)")
     parser.add_argument("--intrinsics", metavar="fx,fy,cx,cy|K.json", help="fx,fy,cx,cy or a JSON file (fx, fy, cx, cy or K); default: "
                         "GVHMR's K_fullimg, else f = image diagonal, principal point at the centre")
@@ -110,7 +112,7 @@ def predict(args: argparse.Namespace) -> list[Path]:
             inp = video_input(
                 system.cfg, frames=args.frames, masks=args.masks, obj=args.object, gvhmr=args.gvhmr,
                 body_model=body_model, work=staging.dir / "work", intrinsics=args.intrinsics, gender=args.gender,
-                object_scale=args.object_scale, data_root=args.data_root, progress=progress,
+                object_scale=args.object_scale, object_up=args.object_up, data_root=args.data_root, progress=progress,
             )
         fps = float(args.fps or inp.fps or 30.0)
         start = time.perf_counter()

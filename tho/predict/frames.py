@@ -14,7 +14,7 @@ All-digit names are compared as numbers, so ``12_human.png`` and ``000012_human.
 to frame ``000012``.
 
 Intrinsics: given as ``fx,fy,cx,cy`` or a JSON file, else estimated as GVHMR's demo does: focal
-length = the image diagonal in pixels, principal point at the image centre (FORMATS.md).
+length = the image diagonal in pixels, principal point at the image centre (docs/datasets.md, GVHMR).
 """
 
 from __future__ import annotations

@@ -93,13 +93,14 @@ def dataset_input(cfg: Any, name: str, *, data_root: Optional[str] = None) -> Pr
 
 
 # --------------------------------------------------------------------------- a user's video
-def object_category(spec: str, tree: dict, data_root: Optional[str], scale: float) -> tuple[ObjectCategory, str]:
-    """``--object``: a mesh file (ply/obj/...) or a registered category; -> (category, template root)."""
+def object_category(spec: str, tree: dict, data_root: Optional[str], scale: float, up: str = "y") -> tuple[ObjectCategory, str]:
+    """``--object``: a mesh file (ply/obj/...) or a registered category; -> (category, template root).
+    ``scale`` and ``up`` (the file's up axis, docs/objects.md) apply to a mesh file."""
     path = Path(spec)
     if path.suffix.lower() in MESH_SUFFIXES or path.is_file():
         if not path.is_file():
             raise FileNotFoundError(f"--object {spec}: no such mesh file")
-        return ObjectCategory(path.stem, str(path.resolve()), scale=scale), ""
+        return ObjectCategory(path.stem, str(path.resolve()), scale=scale, up=up), ""
     overrides = dict((tree["data"].get("objects") or {}).get(spec, {}))
     category = registry.build("object", {"name": spec, **overrides}, path=f"--object {spec}")
     if scale != 1.0:
@@ -144,6 +145,7 @@ def video_input(
     intrinsics: Optional[str] = None,
     gender: str = "neutral",
     object_scale: float = 1.0,
+    object_up: str = "y",
     data_root: Optional[str] = None,
     progress: bool = True,
 ) -> PredictInput:
@@ -158,7 +160,7 @@ def video_input(
         )
     video = read_frames(frames, work, progress=progress)
     human_masks, object_masks = find_masks(masks, video.ids)
-    category, root = object_category(obj, tree, data_root, object_scale)
+    category, root = object_category(obj, tree, data_root, object_scale, object_up)
     name = Path(frames).stem if Path(frames).is_file() else Path(frames).resolve().name
 
     prior = _gvhmr_prior(tree, Path(gvhmr), name, work, body_model)

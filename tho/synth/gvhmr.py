@@ -2,7 +2,7 @@
 
 THO starts from a monocular human prior (paper Sec. 3.1; GVHMR in the paper). On the synthetic
 world the "prior" is the ground truth plus realistic errors, written exactly as GVHMR's demo
-writes its results (FORMATS.md) so that the ``gvhmr`` prior plugin runs on it unchanged:
+writes its results (docs/datasets.md) so that the ``gvhmr`` prior plugin runs on it unchanged:
 temporally correlated rotation noise of a few degrees, a constant shape error, and a depth error
 of a few centimetres along the viewing ray (the dominant monocular ambiguity).
 

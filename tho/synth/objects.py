@@ -1,12 +1,12 @@
 """Procedural object templates of the synthetic world, their grasp points and their textures.
 
-Four BEHAVE categories (FORMATS.md) with their BEHAVE file names: ``boxmedium`` (a box),
+Four BEHAVE categories (docs/datasets.md) with their BEHAVE file names: ``boxmedium`` (a box),
 ``yogaball`` (a ball), ``chairwood`` (a chair: seat, legs and backrest), and ``yogamat`` rolled up
 (a long thin cylinder: the elongated case the paper finds hard). Callers may add categories as
 ``{name: (verts, faces)}`` (new categories registered as plugins by users); those get grasp
 points from their bounding box and a checker texture.
 
-Template frame: y up, the object's "front" (the side the person approaches from) towards -z,
+Template frame (docs/objects.md): y up, the object's "front" (the side the person approaches from) towards -z,
 centred at its vertex mean (BEHAVE's convention: posed vertices are ``V @ R.T + T``).
 """
 

@@ -22,7 +22,7 @@ from tho.vis.raster import concat_meshes, interpolate_foreground, lambert, raste
 
 from .objects import ObjectShape, albedo
 
-# BEHAVE's Kinect-1 colour intrinsics at 2048 x 1536 (FORMATS.md), scaled to the render size
+# BEHAVE's Kinect-1 colour intrinsics at 2048 x 1536 (docs/datasets.md), scaled to the render size
 KINECT_COLOR = {"fx": 979.784, "fy": 979.840, "cx": 1018.952, "cy": 779.486, "width": 2048, "height": 1536}
 KINECTS = (0, 1, 2, 3)  # BEHAVE's four Kinects; k1's colour camera is the world frame
 LIGHT_SCENE = np.array([0.35, 0.85, 0.4])  # towards the light, scene frame (y up)

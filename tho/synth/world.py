@@ -1,8 +1,8 @@
 """The synthetic world: a deterministic, small dataset in BEHAVE's 30 fps on-disk layout.
 
-DESIGN.md ("The synthetic world"): everything runs, small, without licensed files. The world is
+docs/datasets.md ("The synthetic world"): everything runs, small, without licensed files. The world is
 read by the real ``behave`` datamodule unchanged, so the synthetic demo exercises the code path
-of the real dataset. Layout under ``out`` (FORMATS.md)::
+of the real dataset. Layout under ``out`` (docs/datasets.md, BEHAVE)::
 
     body_models/smplh/SMPLH_{MALE,FEMALE,NEUTRAL}.npz    procedural body, real SMPL-H file format
     calibs/intrinsics/{k}/calibration.json                 k = 0..3: "color" (fx, fy, cx, cy, width, height, opencv), "depth", ...
@@ -360,8 +360,15 @@ def ensure_world(
     out = Path(out)
     views = tuple(sorted({int(v) for v in views}))
     want = {"version": GENERATOR_VERSION, "params": _params(sequences, frames, seed, width, height, views, templates)}
-    if _matches(read_manifest(out), want):
+    manifest = read_manifest(out)
+    if _matches(manifest, want):
         return out
+    if manifest is not None and (manifest.get("params") or {}).get("templates") and not templates:
+        raise FileExistsError(
+            f"{out} holds a synthetic world with user templates (tho data synth --template); regenerating it "
+            "here would drop them. Read it with data.name=behave data.root=<it>, or give the synthetic "
+            "datamodule another data.root."
+        )
     _check(sequences, frames, width, height, views)
     with _lock(out):
         if _matches(read_manifest(out), want):  # another process made it while we waited

@@ -1,6 +1,6 @@
 """A vectorised numpy z-buffer triangle rasteriser, with Lambert shading and mask helpers.
 
-THO has no OpenGL dependency: the synthetic world (DESIGN.md, "The synthetic world") renders its
+THO has no OpenGL dependency: the synthetic world (docs/datasets.md, "The synthetic world") renders its
 images and its exact human / object masks with this module, and the inference overlays draw
 predicted meshes with it. Several meshes are rasterised together (:func:`concat_meshes` keeps a
 per-face mesh id) so that occlusion between the human and the object is resolved exactly by one
