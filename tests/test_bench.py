@@ -117,3 +117,47 @@ def test_measurement_subprocess_counts_live_memory(monkeypatch):
     monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "131072")
     assert pipeline._measure_env()["MALLOC_MMAP_THRESHOLD_"] == "131072"
     assert machine.machine_info(torch.device("cpu"))["malloc_mmap_threshold"] == "131072"
+
+
+def test_eval_benchmark_end_to_end(tmp_path, capsys):
+    """`tho bench eval` on a few frames: every pipeline timed, the ratios printed, and on the same
+    points the baselines' values equal THO's (the transcriptions compute the same metrics)."""
+    pytest.importorskip("sklearn")
+    out = tmp_path / "eval.json"
+    argv = ["eval", "--frames", "4", "--samples", "300", "--repeats", "1", "--out", str(out)]
+    assert cli.main_bench(argv) == 0
+    report = json.loads(out.read_text())
+    rows = report["pipelines"]
+    assert list(rows) == ["vistracker", "ckdtree", "tho first", "tho cached"]
+    for row in rows.values():
+        assert row["cpu_seconds"] > 0 and row["max_abs_diff_cm_same_points"] < 1e-9
+    assert report["body"] == {"vertices": 6890, "faces": 13776} and report["object"]["vertices"] == 1360
+    assert report["ratios"]["tho first vs ckdtree"] == pytest.approx(
+        rows["ckdtree"]["cpu_seconds"] / rows["tho first"]["cpu_seconds"])
+    ref = report["reference_values_cm"]
+    assert all(ref[k] > 0 for k in ("cd_h", "cd_o", "cd_c", "v2v", "acc_h"))
+    printed = capsys.readouterr().out
+    assert "tho cached vs vistracker:" in printed and "VisTracker routines (sklearn, trimesh)" in printed
+    with pytest.raises(SystemExit, match="not a pipeline"):
+        cli.main_bench(["eval", "--pipelines", "faiss"])
+
+
+def test_vistracker_transcription_matches_tho_on_the_same_points():
+    """The VisTracker-routine pipeline is a faithful evaluation: on THO's own samples it gives
+    THO's values (so its time is that of the same work), and its alignment is the similarity."""
+    pytest.importorskip("sklearn")
+    from tho.bench import eval as ev
+
+    w = ev.eval_workload(3)
+    wn = ev._numpy_workload(w)
+    theirs = ev.vistracker_pipeline(wn, ev.numpy_sampler(200, 0, "s"))
+    ours = ev.tho_pipeline(w, 200, 0, "s")
+    for k in ev.METRICS:
+        assert theirs[k] == pytest.approx(ours[k], rel=0, abs=1e-9), k
+    rng = np.random.default_rng(0)
+    src = rng.normal(size=(50, 3))
+    R_true = torch.linalg.qr(torch.randn(3, 3, dtype=torch.float64))[0].numpy()
+    R_true *= np.sign(np.linalg.det(R_true))
+    R, t, s = ev.compute_transform(src, 1.3 * src @ R_true.T + 0.5)
+    np.testing.assert_allclose(R, R_true, atol=1e-12)
+    assert s == pytest.approx(1.3) and t == pytest.approx(np.full(3, 0.5))

@@ -1,32 +1,43 @@
-"""``tho bench``'s options and the dispatch to each kind of measurement."""
+"""``tho bench``'s options and the dispatch to each kind of measurement.
+
+Modes: ``speed`` (the default; :mod:`~tho.bench.pipeline`), ``eval`` (:mod:`~tho.bench.eval`),
+``streaming`` (:mod:`~tho.bench.streaming`). Options shared by several modes (``--frames``,
+``--threads``, ``--repeats``, ``--out``) take each mode's own default when not given.
+"""
 
 from __future__ import annotations
 
 import argparse
 from typing import Optional
 
+from .eval import add_eval_args
 from .pipeline import PAPER_FRAMES, SKIPPABLE
 from .workload import CONFIGS
+
+MODES = ("speed", "eval", "streaming")
 
 
 def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The options of ``tho bench`` (and ``tools/bench_tho.py``)."""
-    parser.add_argument("mode", nargs="?", choices=("speed", "streaming"), default="speed",
-                        help="speed/memory benchmark (default) or the streaming-lookahead accuracy study")
+    parser.add_argument("mode", nargs="?", choices=MODES, default="speed",
+                        help="speed: the inference pipeline's speed/memory (default); eval: the whole evaluation "
+                        "against VisTracker's routines and a plain cKDTree loop; streaming: the "
+                        "streaming-lookahead accuracy study")
     parser.add_argument("--config", choices=sorted(CONFIGS), default="demo",
                         help="demo: recipes/demo.yaml's sizes; full: the paper's (DINOv3 ViT-L/16 with random "
                         "weights, 512 crops)")
     parser.add_argument("--recipe", default=None, help="benchmark this recipe's model instead of --config's")
-    parser.add_argument("--frames", type=int, nargs="+", default=[PAPER_FRAMES],
-                        help=f"sequence length(s); several give time/memory ratios (default {PAPER_FRAMES})")
+    parser.add_argument("--frames", type=int, nargs="+", default=None,
+                        help=f"sequence length(s); several give time/memory ratios (default: speed {PAPER_FRAMES}, "
+                        "eval 100)")
     parser.add_argument("--precision", nargs="+", choices=("fp32", "bf16"), default=["fp32", "bf16"])
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     parser.add_argument("--skip", default="", help=f"comma-separated stages not to run: {','.join(SKIPPABLE)} "
                         "(skipping the backbone feeds random feature maps, as a feature cache would)")
     parser.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
-    parser.add_argument("--repeats", type=int, default=1,
+    parser.add_argument("--repeats", type=int, default=None,
                         help="timed passes per measurement; the fastest is reported (on a shared machine, the "
-                        "figure of a quiet moment, as the matmul rate is)")
+                        "figure of a quiet moment, as the matmul rate is; default: speed 1, eval 2)")
     parser.add_argument("--chunk", type=int, default=32, help="frames per input chunk (crops held at once)")
     parser.add_argument("--hop", type=int, default=None, help="outputs per temporal pass (default max(256, 2R))")
     parser.add_argument("--in-process", action="store_true",
@@ -36,6 +47,7 @@ def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--lookaheads", type=int, nargs="+", default=None,
                         help="streaming: lookaheads in frames (default 0, R/8, R/4, R/2, R)")
     parser.add_argument("--sequences", type=int, default=0, help="streaming: test sequences to use (0 = all)")
+    add_eval_args(parser)
     return parser
 
 
@@ -45,6 +57,10 @@ def run_bench(args: argparse.Namespace) -> int:
         from .streaming import run_streaming
 
         return run_streaming(args)
+    if args.mode == "eval":
+        from .eval import run_eval
+
+        return run_eval(args)
     from .pipeline import run_speed
 
     return run_speed(args)

@@ -453,6 +453,8 @@ def run_speed(args: argparse.Namespace) -> int:
     import torch
 
     skip = _skips(args.skip)
+    args.frames = args.frames or [PAPER_FRAMES]
+    args.repeats = 1 if args.repeats is None else args.repeats
     device = resolve_device(args.device)
     if args.threads:
         torch.set_num_threads(args.threads)

@@ -4,10 +4,12 @@ The field's definition (CHORE, VisTracker, CARI4D): the mean nearest-neighbour L
 (not squared) from prediction to ground truth plus the mean from ground truth to prediction,
 summed, not halved. Both backends are exact, no approximation:
 
-- ``"kdtree"`` (the CPU default): scipy's ``cKDTree``, one tree per point set, the frames of a
-  batch spread over ``torch.get_num_threads()`` threads (cKDTree releases the GIL), queries issued
-  in the tree's own spatial order for cache locality. Distances are float64, as in the reference
-  code; ``tools/bench_chamfer.py`` times it against the plain per-frame cKDTree loop.
+- ``"kdtree"`` (the CPU default): pykdtree's kd-tree (:func:`kdtree`; scipy's ``cKDTree`` where
+  pykdtree is not installed), one tree per point set, the frames of a batch spread over
+  ``torch.get_num_threads()`` threads (the queries release the GIL). For 10,000 points in 3-D
+  its exact queries take about 0.6x the time of ``cKDTree``'s (leaves of 32 points, float64
+  throughout, the same distances to the last bit on the benchmark's samples); ``tho bench eval``
+  times the whole evaluation against a plain cKDTree pipeline.
 - ``"cdist"`` (the CUDA default): brute force with ``torch.cdist`` in float64 and the direct
   difference formula (the ``|x|^2 + |y|^2 - 2xy`` shortcut cancels badly for points a few metres
   from the camera), in row chunks of at most 2**26 distances; one pass gives both directions.
@@ -15,14 +17,15 @@ summed, not halved. Both backends are exact, no approximation:
 
 from __future__ import annotations
 
+import functools
 from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
 Backend = Literal["auto", "kdtree", "cdist"]
+BACKENDS: tuple[str, ...] = ("auto", "kdtree", "cdist")
 
 # distances held at once by the cdist backend (float64): 2**26 = 512 MB
 _CDIST_BUDGET = 2**26
@@ -37,15 +40,53 @@ def _check(x: torch.Tensor, y: torch.Tensor) -> None:
         raise ValueError("Chamfer distance of an empty point set is undefined")
 
 
+# leaf size of the kd-trees: 32 queried fastest on 10,000 body samples (16: 1.1x, 64: 1.15x the time)
+LEAF_SIZE = 32
+
+
+@functools.cache
+def kdtree_library() -> str:
+    """``"pykdtree"``, or ``"scipy"`` where pykdtree is not installed (the same exact distances,
+    slower queries). pykdtree parallelises each query with its own OpenMP runtime; the callers
+    here parallelise over frames instead (a query of 10,000 points is too short to split well),
+    so that runtime is held at one thread. Only pykdtree's private libgomp is touched, not torch's."""
+    try:
+        import pykdtree.kdtree  # noqa: F401
+    except ImportError:
+        return "scipy"
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:
+        return "pykdtree"
+    controller = ThreadpoolController()
+    own = [lib.filepath for lib in controller.lib_controllers if "pykdtree" in lib.filepath]
+    if own:  # wheels without OpenMP (macOS) bring none
+        controller.select(filepath=own).limit(limits=1)
+    return "pykdtree"
+
+
+def kdtree(points: np.ndarray):
+    """An exact kd-tree over ``points [N, 3]`` for :func:`nn_distances` (float64)."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    if kdtree_library() == "pykdtree":
+        from pykdtree.kdtree import KDTree
+
+        return KDTree(points, leafsize=LEAF_SIZE)
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points, leafsize=LEAF_SIZE, balanced_tree=False, compact_nodes=False)
+
+
+def nn_distances(tree, queries: np.ndarray, bound: float | None = None) -> np.ndarray:
+    """Nearest-neighbour distances ``[M]`` (float64) of ``queries [M, 3]`` in a :func:`kdtree`;
+    with ``bound``, ``inf`` where no point lies within ``bound`` (a faster, pruned search)."""
+    queries = np.ascontiguousarray(queries, dtype=np.float64)
+    return tree.query(queries, k=1, distance_upper_bound=np.inf if bound is None else bound)[0]
+
+
 def _kdtree_pair(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Nearest-neighbour distances x -> y ``[N]`` and y -> x ``[M]`` of one frame (float64)."""
-    # sliding-midpoint trees with larger leaves build faster and query as fast (exactness unchanged)
-    tx, ty = (cKDTree(p, leafsize=32, balanced_tree=False, compact_nodes=False) for p in (x, y))
-    d_xy = np.empty(len(x))
-    d_xy[tx.indices] = ty.query(x[tx.indices])[0]
-    d_yx = np.empty(len(y))
-    d_yx[ty.indices] = tx.query(y[ty.indices])[0]
-    return d_xy, d_yx
+    return nn_distances(kdtree(y), x), nn_distances(kdtree(x), y)
 
 
 def _kdtree(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

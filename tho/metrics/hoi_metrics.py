@@ -28,6 +28,7 @@ from torchmetrics.utilities import dim_zero_cat
 from .alignment import Protocol
 from .chamfer import Backend
 from .config import MetricsConfig
+from .gt_cache import GroundTruthCache
 from .sequence import METRIC_KEYS, Sampling, SequenceErrors, check_options, evaluate_sequence
 
 _K = len(METRIC_KEYS)
@@ -84,10 +85,13 @@ class _SequenceMetric(Metric):
         seed: int = 0,
         sampling: Sampling = "independent",
         backend: Backend = "auto",
+        gt_cache_mb: float = 1024.0,
         **kwargs: Any,
     ):
         super().__init__(**kwargs)
         check_options(protocol, window, num_samples, sampling)
+        # every validation scores the same ground truth: its samples and kd-trees are kept (0: off)
+        self.gt_cache = GroundTruthCache(int(gt_cache_mb * 2**20)) if gt_cache_mb > 0 else None
         self.options = {
             "protocol": protocol,
             "num_samples": num_samples,
@@ -109,6 +113,8 @@ class HOIMetrics(_SequenceMetric):
     Args:
         protocol, num_samples, window, seed, sampling: see :class:`~tho.metrics.MetricsConfig`.
         backend: nearest-neighbour backend, ``auto`` (KD-tree on CPU, brute force on GPU).
+        gt_cache_mb: memory for the ground truth's surface samples and kd-trees, kept from one
+            evaluation of a sequence to the next (:mod:`tho.metrics.gt_cache`; 0 turns it off).
         **kwargs: torchmetrics ``Metric`` options (``process_group``, ``sync_on_compute``, ...).
 
     ``update(pred_h, gt_h, faces_h, pred_o, gt_o, faces_o, seq_name, category)`` takes one whole
@@ -137,7 +143,8 @@ class HOIMetrics(_SequenceMetric):
         if self.dtype not in (torch.float32, torch.float64):
             raise RuntimeError(f"HOIMetrics keeps frame counts and names in float states: float32/64, not {self.dtype}")
         err = evaluate_sequence(
-            pred_h, gt_h, faces_h, pred_o, gt_o, faces_o, seq_name=seq_name, category=category, **self.options
+            pred_h, gt_h, faces_h, pred_o, gt_o, faces_o, seq_name=seq_name, category=category,
+            gt_cache=self.gt_cache, **self.options,
         )
         # a float state in the metric's dtype: torchmetrics pads an empty rank with that dtype
         self.records.append(_encode(err, self.dtype, self.device))
@@ -215,7 +222,7 @@ class _SingleHOIMetric(_SequenceMetric):
         """Score one whole sequence; the alignment always uses both meshes, hence both inputs."""
         err = evaluate_sequence(
             pred_h, gt_h, faces_h, pred_o, gt_o, faces_o,
-            seq_name=seq_name, category=category, keys=(self.key,), **self.options,
+            seq_name=seq_name, category=category, keys=(self.key,), gt_cache=self.gt_cache, **self.options,
         )
         self.total += err.sums[self.key]
         self.frames += err.counts[self.key]

@@ -30,13 +30,16 @@ a prediction equal to the ground truth up to a similarity transform scores 0.
 from __future__ import annotations
 
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Literal, Sequence
+from typing import Literal, Optional, Sequence
 
 import torch
 
 from .alignment import Protocol, acceleration_segments, align_sequence, check_protocol
-from .chamfer import Backend, chamfer_distance
+from .chamfer import BACKENDS, Backend, chamfer_distance
+from .frame_chamfer import PointSet, frame_chamfers
+from .gt_cache import GroundTruthCache, digest
 from .sampling import sample_surface, surface_uniforms
 from .vertex_errors import acceleration_error, v2v_error
 
@@ -184,16 +187,30 @@ def _chamfer_sums(
     seq_name: str,
     sampling: Sampling,
     backend: Backend,
+    gt_cache: Optional[GroundTruthCache] = None,
 ) -> dict[str, float]:
     """Sums over frames of the Chamfer distances in ``keys`` (metres), frames in chunks."""
+    if backend == "auto":
+        backend = "cdist" if gt_h.is_cuda else "kdtree"
     coupled = sampling == "coupled"
     streams = {"h": ("gt_h" if coupled else "pred_h", "gt_h"), "o": ("gt_o" if coupled else "pred_o", "gt_o")}
     meshes = {"h": (pred_h, gt_h, faces_h), "o": (pred_o, gt_o, faces_o)}
     needed = sorted({mesh for k in keys for mesh in ("ho" if k == "cd_c" else k[-1])})  # cd_c needs both
+    args = (needed, meshes, streams, keys, num_samples, seed, seq_name)
+    if backend == "kdtree":
+        return _kdtree_sums(*args, gt_cache)
+    return _pairwise_sums(*args, backend)
+
+
+def _frame_chunks(T: int) -> list[range]:
+    return [range(start, min(start + _FRAME_CHUNK, T)) for start in range(0, T, _FRAME_CHUNK)]
+
+
+def _pairwise_sums(needed, meshes, streams, keys, num_samples, seed, seq_name, backend: Backend) -> dict[str, float]:
+    """Each Chamfer distance by :func:`chamfer_distance` on its own point sets (CD_c on the unions):
+    the GPU's path (brute force), and any explicit non-kd-tree backend."""
     totals = dict.fromkeys(keys, 0.0)
-    T = gt_h.shape[0]
-    for start in range(0, T, _FRAME_CHUNK):
-        frames = range(start, min(start + _FRAME_CHUNK, T))
+    for frames in _frame_chunks(meshes["h"][1].shape[0]):
         points = {}  # mesh -> (pred samples, gt samples), each [len(frames), N, 3]
         for mesh in needed:
             pred, gt, faces = meshes[mesh]
@@ -205,6 +222,55 @@ def _chamfer_sums(
             points["c"] = tuple(torch.cat([h, o], dim=1) for h, o in zip(points["h"], points["o"]))
         for key in keys:
             totals[key] += float(chamfer_distance(*points[key[-1]], backend).sum())
+    return totals
+
+
+def _parallel(fn, items: Sequence) -> list:
+    """``[fn(x) for x in items]`` over ``torch.get_num_threads()`` threads (kd-tree builds and
+    queries release the GIL)."""
+    workers = max(1, min(torch.get_num_threads(), len(items)))
+    if workers == 1:
+        return [fn(x) for x in items]
+    with ThreadPoolExecutor(workers) as pool:
+        return list(pool.map(fn, items))
+
+
+def _kdtree_sums(needed, meshes, streams, keys, num_samples, seed, seq_name, gt_cache) -> dict[str, float]:
+    """The CPU path: one kd-tree per mesh's samples and frame, shared by CD_h / CD_o and CD_c
+    (:mod:`tho.metrics.frame_chamfer`), the ground truth's kept in ``gt_cache`` between
+    evaluations, frames in parallel. The same values as :func:`_pairwise_sums`."""
+    T = meshes["h"][1].shape[0]
+    gt_sets: dict[str, list[PointSet]] = {}
+    for mesh in needed:
+        _, gt, faces = meshes[mesh]
+        stream = streams[mesh][1]
+        key = (seq_name, mesh, stream, seed, num_samples, digest(gt, faces)) if gt_cache is not None else None
+        cached = gt_cache.get(key) if gt_cache is not None else None
+        if cached is None:
+            cached = []
+            for frames in _frame_chunks(T):
+                samples = _surface_samples(gt[frames.start : frames.stop], faces, frames, stream, num_samples, seed,
+                                           seq_name)
+                cached += _parallel(PointSet.build, list(samples.cpu().numpy()))
+            if gt_cache is not None:
+                gt_cache.put(key, cached)
+        gt_sets[mesh] = cached
+
+    totals = dict.fromkeys(keys, 0.0)
+    for frames in _frame_chunks(T):
+        pred_points = {}
+        for mesh in needed:
+            pred, _, faces = meshes[mesh]
+            pred_points[mesh] = _surface_samples(pred[frames.start : frames.stop], faces, frames, streams[mesh][0],
+                                                 num_samples, seed, seq_name).cpu().numpy()
+
+        def score(i: int) -> dict[str, float]:
+            pred_sets = {m: PointSet.build(pred_points[m][i]) for m in needed}
+            return frame_chamfers(pred_sets, {m: gt_sets[m][frames.start + i] for m in needed}, keys)
+
+        for values in _parallel(score, range(len(frames))):
+            for key in keys:
+                totals[key] += values[key]
     return totals
 
 
@@ -226,6 +292,7 @@ def evaluate_sequence(
     sampling: Sampling = "independent",
     keys: Sequence[str] = METRIC_KEYS,
     backend: Backend = "auto",
+    gt_cache: Optional[GroundTruthCache] = None,
 ) -> SequenceErrors:
     """Score one predicted sequence against its ground truth.
 
@@ -240,11 +307,15 @@ def evaluate_sequence(
         seed, sampling: see the module docstring.
         keys: the subset of :data:`METRIC_KEYS` to compute.
         backend: nearest-neighbour backend (:func:`tho.metrics.chamfer.chamfer_distance`).
+        gt_cache: keeps the ground truth's surface samples and kd-trees for the next evaluation of
+            the same sequence (:class:`~tho.metrics.gt_cache.GroundTruthCache`; kd-tree backend).
     """
     unknown = [k for k in keys if k not in METRIC_KEYS]
     if unknown:
         raise ValueError(f"unknown metric {unknown[0]!r}; metrics are {', '.join(METRIC_KEYS)}")
     check_options(protocol, window, num_samples, sampling)
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown Chamfer backend {backend!r}; use {', '.join(map(repr, BACKENDS))}")
     check_sequence_inputs(pred_h, gt_h, faces_h, pred_o, gt_o, faces_o, seq_name)
 
     T = gt_h.shape[0]
@@ -272,7 +343,8 @@ def evaluate_sequence(
     cd_keys = [k for k in ("cd_h", "cd_o", "cd_c") if k in keys]
     if cd_keys:
         totals = _chamfer_sums(
-            pred_h, gt_h, faces_h, pred_o, gt_o, faces_o, cd_keys, num_samples, seed, seq_name, sampling, backend
+            pred_h, gt_h, faces_h, pred_o, gt_o, faces_o, cd_keys, num_samples, seed, seq_name, sampling, backend,
+            gt_cache,
         )
         for k in cd_keys:
             sums[k] = totals[k] * CM_PER_M

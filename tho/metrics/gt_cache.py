@@ -1,0 +1,76 @@
+"""Ground-truth surface samples and kd-trees kept between evaluations of the same test set.
+
+Every validation of a run scores the same ground truth: its surface samples (seeded by the
+sequence name and frame) and their kd-trees are the same each time, and building them is about a
+third of the CPU evaluation. :class:`GroundTruthCache` keeps them, keyed by everything they depend
+on -- the sequence name, mesh, sample stream, seed, number of samples, and a digest of the ground
+truth vertices and faces themselves, so a changed ground truth under the same name is a miss, not
+a stale hit -- least recently used first out beyond a memory budget.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from typing import Hashable, Optional
+
+import torch
+
+from .frame_chamfer import PointSet
+
+
+def digest(*tensors: torch.Tensor) -> str:
+    """Content digest of tensors (shape, dtype and bytes): the cache's guard against a changed
+    ground truth under an unchanged name."""
+    h = hashlib.blake2b(digest_size=16)
+    for t in tensors:
+        t = t.detach().cpu().contiguous()
+        h.update(f"{tuple(t.shape)}{t.dtype}".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+class GroundTruthCache:
+    """Per-frame :class:`PointSet` lists of ground-truth meshes, within ``budget_bytes``."""
+
+    def __init__(self, budget_bytes: int = 1 << 30):
+        self.budget_bytes = int(budget_bytes)
+        self._entries: OrderedDict[Hashable, tuple[list[PointSet], int]] = OrderedDict()
+        self.nbytes = 0
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, key: Hashable) -> Optional[list[PointSet]]:
+        entry = self._entries.get(key)
+        if entry is None:
+            self.misses += 1
+            return None
+        self._entries.move_to_end(key)
+        self.hits += 1
+        return entry[0]
+
+    def put(self, key: Hashable, frames: list[PointSet]) -> None:
+        size = sum(p.nbytes for p in frames)
+        if size > self.budget_bytes:  # a sequence larger than the whole budget is not kept
+            return
+        if key in self._entries:
+            self.nbytes -= self._entries.pop(key)[1]
+        while self._entries and self.nbytes + size > self.budget_bytes:
+            self.nbytes -= self._entries.popitem(last=False)[1][1]
+        self._entries[key] = (frames, size)
+        self.nbytes += size
+
+    def clear(self) -> None:
+        self._entries.clear()
+        self.nbytes = 0
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    # copies and pickles (a metric deep-copied by Lightning, sent to a DDP worker) start empty:
+    # kd-trees do not pickle, and a cache is only ever an optimisation
+    def __getstate__(self) -> dict:
+        return {"budget_bytes": self.budget_bytes}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["budget_bytes"])
