@@ -83,6 +83,8 @@ def write_recipe(folder: Path, world: Path) -> Path:
               val_max_frames: 8
               crop: {{mode: interaction, size: 64, margin: 1.2}}
               human_prior: {{name: oracle}}
+            model:
+              temporal: {{window: 8}}   # within clip_len (recipe checks refuse a window longer than the clips)
             """
         )
     )
