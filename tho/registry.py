@@ -312,7 +312,12 @@ def make_config(config_cls: type, values: Mapping[str, Any], path: str) -> Any:
                 raise ConfigError(f"missing required config key {_join(path, name)!r}")
             continue
         kwargs[name] = _coerce(values[name], hints.get(name, Any), _join(path, name))
-    return config_cls(**kwargs)
+    try:
+        return config_cls(**kwargs)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as e:  # a dataclass's own __post_init__ checks: say where
+        raise ConfigError(f"{path or 'recipe'}: {e}") from e
 
 
 def _type_hints(cls: type) -> dict[str, Any]:

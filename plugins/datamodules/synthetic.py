@@ -9,11 +9,12 @@ synthetic demo exercises the same code path as the real dataset.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from tho.data.check import DatasetReport
 from tho.registry import make_config, register
+from tho.synth.options import WorldOptions
 
 from .behave import BehaveConfig, BehaveDataModule, BehaveReader
 
@@ -29,6 +30,8 @@ class SyntheticConfig(BehaveConfig):
     world_seed: int = 0
     width: int = 320
     height: int = 240
+    # generator phenomena (approach walk, fast motion, noisy masks): tho/synth/options.py
+    world: WorldOptions = field(default_factory=WorldOptions)
 
 
 @register("datamodule", "synthetic", config=SyntheticConfig)
@@ -40,7 +43,8 @@ class SyntheticDataModule(BehaveDataModule):
 
         c = self.cfg
         return ensure_world(
-            c.root, sequences=c.sequences, frames=c.frames, seed=c.world_seed, width=c.width, height=c.height
+            c.root, sequences=c.sequences, frames=c.frames, seed=c.world_seed, width=c.width, height=c.height,
+            options=c.world,
         )
 
     def prepare_data(self) -> None:

@@ -5,8 +5,18 @@
 SMPL-H body), ``objects`` (templates, grasps, textures), ``motion`` (the interactions),
 ``render`` (cameras, room, frames), ``gvhmr`` (the noisy human prior), ``sequence`` (one
 sequence), ``writer`` (byte-deterministic files), ``world`` (layout, caching, parallelism).
+
+``options`` (:class:`WorldOptions`) holds the generator's switchable phenomena and imports nothing
+heavy, so configs can name it without loading the generator (the rest is imported on use).
 """
+from .options import WorldOptions
 
-from .world import ensure_world, generate_world, read_manifest
+__all__ = ["WorldOptions", "ensure_world", "generate_world", "read_manifest"]
 
-__all__ = ["ensure_world", "generate_world", "read_manifest"]
+
+def __getattr__(name: str):
+    if name in ("ensure_world", "generate_world", "read_manifest"):
+        from . import world
+
+        return getattr(world, name)
+    raise AttributeError(f"module 'tho.synth' has no attribute {name!r}")

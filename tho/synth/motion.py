@@ -243,11 +243,16 @@ def plan_motion(
     *,
     heading: float,
     object_xz: tuple[float, float],
+    walk_m: tuple[float, float] = (0.6, 1.0),
+    motion_speed: float = 1.0,
 ) -> Motion:
     """One interaction of ``frames`` frames: the person with kinematics ``kin`` ``action``s ``shape``.
 
     ``heading`` is the person's yaw while approaching; the object rests at ``object_xz`` facing
     the person. All randomness (timing, style, placement details, sway) comes from ``rng``.
+    ``walk_m`` (the approach length's range) and ``motion_speed`` (scale of the displacements
+    after the grasp) are the world options of :mod:`tho.synth.options`; they change no draw of
+    ``rng``, so the defaults give the world as before.
     """
     if action not in shape.grasps:
         raise ValueError(f"object {shape.name!r} has no grasp for action {action!r} (it has {shape.actions})")
@@ -303,7 +308,7 @@ def plan_motion(
     u_c = float(u[contact])
     k_walk = min(max(_at(LIFT_END, T), contact + 1), T - 1)
     u_walk = float(u[k_walk])
-    walk_len = rng.uniform(0.6, 1.0)
+    walk_len = rng.uniform(*walk_m)
     stride = rng.uniform(0.6, 0.75)
     stand_off = rng.uniform(0.26, 0.34)
     noise = _smooth_noise(rng, T, 9, np.deg2rad(2.5))
@@ -321,10 +326,10 @@ def plan_motion(
         crouch = crouch - (c_reach - 0.03) * smoothstep(u, u_c, 0.95)
     elif action == "carry":
         crouch = crouch - (c_reach - 0.03) * smoothstep(u, u_c, u_walk)
-        turn = rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.3) * smoothstep(u, u_walk - 0.05, 0.92)
-        after = rng.uniform(0.4, 0.7) * smoothstep(u, u_walk, 1.0)
+        turn = motion_speed * rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.3) * smoothstep(u, u_walk - 0.05, 0.92)
+        after = motion_speed * rng.uniform(0.4, 0.7) * smoothstep(u, u_walk, 1.0)
     else:  # push: walk on behind the object, still bent over it
-        after = rng.uniform(0.4, 0.8) * smoothstep(u, u_c + 0.04, 1.0)
+        after = motion_speed * rng.uniform(0.4, 0.8) * smoothstep(u, u_c + 0.04, 1.0)
     psi = psi + turn
     travelled = dist + walk_len + after
     speed = torch.gradient(travelled)[0] * FPS  # m/s

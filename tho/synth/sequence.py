@@ -22,6 +22,7 @@ from . import writer
 from .body import vertex_parts
 from .gvhmr import gvhmr_results
 from .motion import Kinematics, plan_motion
+from .options import WorldOptions, perturb_mask
 from .objects import ObjectShape
 from .render import KINECTS, Camera, Room, backdrop, body_colors, date_cameras, random_room, render_frame, sensor_noise
 
@@ -54,6 +55,7 @@ class RenderSettings:
     width: int
     height: int
     views: tuple[int, ...]
+    options: WorldOptions = WorldOptions()  # phenomena switched on (tho.synth.options)
 
 
 def date_setup(seed: int, date: str, settings: RenderSettings) -> tuple[dict[int, Camera], Room]:
@@ -113,7 +115,9 @@ def write_sequence(root: Path, spec: SequenceSpec, settings: RenderSettings, sha
     psi = rng.uniform(0, 2 * np.pi)
     while abs(np.sin(psi)) < 0.35:
         psi = rng.uniform(0, 2 * np.pi)
-    motion = plan_motion(rng, kin, shape, spec.action, T, heading=psi, object_xz=tuple(rng.uniform(-0.25, 0.25, 2)))
+    opts = settings.options
+    motion = plan_motion(rng, kin, shape, spec.action, T, heading=psi, object_xz=tuple(rng.uniform(-0.25, 0.25, 2)),
+                         walk_m=opts.walk_m, motion_speed=opts.speed)
 
     # scene -> Kinect-1 camera frame (THO's world frame)
     cams, room = date_setup(settings.seed, spec.date, settings)
@@ -153,6 +157,11 @@ def write_sequence(root: Path, spec: SequenceSpec, settings: RenderSettings, sha
         views[k] = (R_k, t_k, backdrop(cams[k], room))
     noise_rng = np.random.default_rng([settings.seed, 3, spec.index])
     noise = sensor_noise(noise_rng, settings.width, settings.height)
+    # the input masks' segmentation errors draw from a stream of their own (other files unchanged)
+    mask_rng = np.random.default_rng([settings.seed, 9, spec.index]) if opts.mask_noise_px > 0 else None
+
+    def input_mask(mask: np.ndarray) -> np.ndarray:
+        return mask if mask_rng is None else perturb_mask(mask, mask_rng, opts.mask_noise_px)
     for f in range(T):
         fdir = seq_dir / frame_name(f)
         fdir.mkdir()
@@ -163,8 +172,8 @@ def write_sequence(root: Path, spec: SequenceSpec, settings: RenderSettings, sha
             obj = (obj_verts[f] @ R_k.T + t_k, obj_normals[f] @ R_k.T, shape)
             fr = render_frame(cams[k], back, body, obj, shadows, noise[dy : dy + settings.height, dx : dx + settings.width])
             writer.save_jpg(fdir / f"k{k}.color.jpg", fr.rgb)
-            writer.save_mask(fdir / f"k{k}.person_mask.png", fr.person)
-            writer.save_mask(fdir / f"k{k}.obj_rend_mask.png", fr.obj)
+            writer.save_mask(fdir / f"k{k}.person_mask.png", input_mask(fr.person))
+            writer.save_mask(fdir / f"k{k}.obj_rend_mask.png", input_mask(fr.obj))
             writer.save_mask(fdir / f"k{k}.obj_rend_full.png", fr.obj_full)
 
     date_cfg = f"../../calibs/{spec.date}/config"

@@ -51,6 +51,7 @@ from tho.body_model import GENDERS
 from . import writer
 from .body import model_file
 from .objects import ObjectShape, object_shapes
+from .options import WorldOptions
 from .render import KINECTS, kinect_intrinsics
 from .sequence import RenderSettings, SequenceSpec, date_setup, release_body_models, write_sequence
 
@@ -107,11 +108,15 @@ def _templates_digest(templates: dict | None) -> str | None:
     return h.hexdigest()
 
 
-def _params(sequences: int, frames: int, seed: int, width: int, height: int, views: tuple[int, ...], templates: dict | None) -> dict:
-    return {
+def _params(sequences: int, frames: int, seed: int, width: int, height: int, views: tuple[int, ...], templates: dict | None,
+            options: WorldOptions) -> dict:
+    params = {
         "sequences": int(sequences), "frames": int(frames), "seed": int(seed), "width": int(width),
         "height": int(height), "views": [int(v) for v in views], "templates": _templates_digest(templates),
     }
+    if options.changed():  # defaults are not recorded: worlds made before the options stay valid
+        params["options"] = options.changed()
+    return params
 
 
 def _check(sequences: int, frames: int, width: int, height: int, views: tuple[int, ...]) -> None:
@@ -256,18 +261,21 @@ def generate_world(
     workers: int = 2,
     templates: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
     views: tuple[int, ...] = (1,),
+    options: WorldOptions | None = None,
 ) -> Path:
     """Write the synthetic world to ``out`` (replacing an earlier world there) and return its path.
 
     ``templates`` adds object categories ``{name: (verts [V, 3], faces [F, 3])}`` that sequences
     then use; ``views`` are the Kinects rendered (``(0, 1)`` adds a side camera with a
-    non-identity extrinsic). ``workers`` processes render sequences in parallel.
+    non-identity extrinsic). ``workers`` processes render sequences in parallel. ``options``
+    switches on generator phenomena (:class:`tho.synth.options.WorldOptions`; None = defaults).
     """
     out = Path(out)
     views = tuple(sorted({int(v) for v in views}))
+    options = options or WorldOptions()
     _check(sequences, frames, width, height, views)
     with _lock(out):
-        return _generate(out, sequences, frames, seed, width, height, workers, templates, views)
+        return _generate(out, sequences, frames, seed, width, height, workers, templates, views, options)
 
 
 def _generate(
@@ -280,6 +288,7 @@ def _generate(
     workers: int,
     templates: dict[str, tuple[np.ndarray, np.ndarray]] | None,
     views: tuple[int, ...],
+    options: WorldOptions,
 ) -> Path:
     if out.exists() and (not out.is_dir() or (any(out.iterdir()) and read_manifest(out) is None)):
         raise FileExistsError(
@@ -289,7 +298,7 @@ def _generate(
     _remove_stale(out)
     shapes = object_shapes(templates)
     specs = plan_world(sequences, seed, shapes, frames)
-    settings = RenderSettings(seed=seed, frames=frames, width=width, height=height, views=views)
+    settings = RenderSettings(seed=seed, frames=frames, width=width, height=height, views=views, options=options)
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -316,7 +325,7 @@ def _generate(
         manifest = {
             "generator": "tho.synth",
             "version": GENERATOR_VERSION,
-            "params": _params(sequences, frames, seed, width, height, views, templates),
+            "params": _params(sequences, frames, seed, width, height, views, templates, options),
             "sequences": [asdict(s) for s in specs],
             "stats": sorted(stats, key=lambda s: s["name"]),
         }
@@ -354,12 +363,14 @@ def ensure_world(
     workers: int = 2,
     templates: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
     views: tuple[int, ...] = (1,),
+    options: WorldOptions | None = None,
 ) -> Path:
     """``out`` if it already holds this world (same parameters and generator version), else
     :func:`generate_world` with these arguments (``workers`` does not change the content)."""
     out = Path(out)
     views = tuple(sorted({int(v) for v in views}))
-    want = {"version": GENERATOR_VERSION, "params": _params(sequences, frames, seed, width, height, views, templates)}
+    options = options or WorldOptions()
+    want = {"version": GENERATOR_VERSION, "params": _params(sequences, frames, seed, width, height, views, templates, options)}
     manifest = read_manifest(out)
     if _matches(manifest, want):
         return out
@@ -373,7 +384,7 @@ def ensure_world(
     with _lock(out):
         if _matches(read_manifest(out), want):  # another process made it while we waited
             return out
-        return _generate(out, sequences, frames, seed, width, height, workers, templates, views)
+        return _generate(out, sequences, frames, seed, width, height, workers, templates, views, options)
 
 
 def _matches(manifest: dict | None, want: dict) -> bool:

@@ -1,0 +1,28 @@
+"""Shared loading for the analysis scripts: a run's recipe, a model (trained or untrained) and
+its test loader, with the feature cache attached when the recipe uses one."""
+
+from __future__ import annotations
+
+from omegaconf import OmegaConf
+
+
+def load(run: str, ckpt: str, overrides: list[str] = ()):
+    """``(recipe, model in eval mode, datamodule set up for test)``; ``ckpt`` = a path or ``untrained``."""
+    from tho.cli import _fresh
+    from tho.config import load_recipe
+    from tho.data.feature_cache import open_feature_cache
+    from tho.system import THOSystem
+    from tho.trainer import build_datamodule
+
+    cfg = load_recipe(f"{run}/config.yaml", list(overrides))
+    if ckpt == "untrained":
+        _, model = _fresh(cfg)
+    else:
+        model = THOSystem.load_from_checkpoint(ckpt, map_location="cpu", recipe=OmegaConf.to_container(cfg, resolve=True))
+    model.eval()
+    dm = build_datamodule(cfg)
+    dm.prepare_data()
+    if cfg.data.feature_cache.enabled:
+        dm.attach_feature_cache(open_feature_cache(model.cfg, model.net.backbone))
+    dm.setup("test")
+    return cfg, model, dm
