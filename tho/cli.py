@@ -101,6 +101,11 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--template", action="append", default=[], metavar="NAME=PATH[,up=z][,scale=S]",
                     help="render a new object category NAME from a mesh file into the world (repeatable); up: the "
                     "file's axis that points up (default y: THO's convention), scale: file units -> metres")
+    ps.add_argument("--walk-m", type=float, nargs=2, default=(0.6, 1.0), metavar=("LO", "HI"),
+                    help="world option: the approach walk's length range in metres (0 0: start within reach)")
+    ps.add_argument("--speed", type=float, default=1.0, help="world option: scale of the motion after the grasp")
+    ps.add_argument("--mask-noise-px", type=float, default=0.0,
+                    help="world option: segmentation-like boundary noise of the input masks, pixels")
     pc = dsub.add_parser("check", help="validate a dataset tree", description="Validate a BEHAVE or InterCap tree "
                          "and print what is missing or inconsistent; non-zero exit when unusable.")
     pc.add_argument("root")
@@ -369,14 +374,16 @@ def cmd_plugins(args) -> int:
 def cmd_data(args) -> int:
     if args.data_verb == "synth":
         from .data.objects import template_from_spec
-        from .synth import generate_world
+        from .synth import WorldOptions, generate_world
 
         from .errors import UserError
 
         templates = dict(template_from_spec(spec) for spec in args.template) or None
         try:
+            options = WorldOptions(walk_m=tuple(args.walk_m), speed=args.speed, mask_noise_px=args.mask_noise_px)
             path = generate_world(Path(args.out), sequences=args.sequences, frames=args.frames, seed=args.seed,
-                                  width=args.width, height=args.height, workers=args.workers, templates=templates)
+                                  width=args.width, height=args.height, workers=args.workers, templates=templates,
+                                  options=options)
         except ValueError as exc:  # sizes out of range, a template's name or mesh
             raise UserError(f"tho data synth: {exc}") from None
         print(f"[tho] synthetic world written to {path}")
