@@ -101,3 +101,41 @@ def test_builtin_plugins_registered_through_entry_point():
     for kind, name in [("temporal", "rope_local"), ("spatial", "scat"), ("backbone", "standin_vit"),
                        ("datamodule", "synthetic"), ("body_model", "smplh"), ("human_prior", "oracle")]:
         assert registry.get(kind, name).source.startswith("entry point builtin")
+
+
+def test_core_imports_no_concrete_plugin():
+    """The core (tho/) reaches plugins only through the registry: no `tho_plugins` import."""
+    import re
+    from pathlib import Path
+
+    core = Path(registry.__file__).resolve().parent
+    offenders = [
+        f"{p.relative_to(core.parent)}:{i}"
+        for p in core.rglob("*.py")
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if re.match(r"\s*(from|import)\s+tho_plugins\b", line)
+    ]
+    assert offenders == []
+
+
+def test_declared_plugin_is_imported_on_first_build_only():
+    import sys
+
+    from tho.registry import declare
+
+    mod = "tests_declared_block_module"
+    sys.modules.pop(mod, None)
+    declare("temporal", "_declared_block", f"{mod}:Block", config=_Cfg, summary="declared, not imported")
+    try:
+        entry = registry.get("temporal", "_declared_block")
+        assert entry.doc == "declared, not imported" and not entry.loaded and mod not in sys.modules
+        import types
+
+        fake = types.ModuleType(mod)
+        fake.Block = _Block
+        sys.modules[mod] = fake
+        obj = build("temporal", {"name": "_declared_block", "window": 3}, dim=2)
+        assert isinstance(obj, _Block) and obj.cfg.window == 3 and entry.loaded
+    finally:
+        registry.registry("temporal")._entries.pop("_declared_block")
+        sys.modules.pop(mod, None)

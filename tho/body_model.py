@@ -21,7 +21,7 @@ Concrete models (``smpl``, ``smplh``, ``smplx``) are plugins in ``tho_plugins.bo
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 import numpy as np
@@ -31,6 +31,7 @@ from torch import nn
 
 from tho import smpl_io
 from tho.geometry import full_precision
+from tho.body_model_config import BodyModelConfig  # noqa: F401 -- re-exported
 from tho.smpl_io import GENDERS
 
 NUM_BODY_JOINTS = 21  # body_pose joints, without the root
@@ -65,15 +66,6 @@ def kinematic_chain(rot: torch.Tensor, joints: torch.Tensor, parents: torch.Tens
     A = torch.cat([world[..., :3, :3], (posed - offset)[..., None]], dim=-1)
     A = torch.cat([A, world[..., 3:, :]], dim=-2)
     return posed, A
-
-
-@dataclass
-class BodyModelConfig:
-    """Recipe node of a body-model plugin (``model.body_model`` / ``paths``)."""
-
-    model_dir: str = ""  # folder with the licensed model files; usually ${oc.env:THO_BODY_MODELS}
-    genders: list[str] = field(default_factory=lambda: list(GENDERS))
-    num_betas: int = 10
 
 
 @dataclass

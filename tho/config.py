@@ -30,7 +30,7 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from . import registry
-from .registry import ConfigError, make_config
+from .config_coercion import ConfigError, make_config
 
 BASE_KEY = "base"
 
@@ -245,6 +245,12 @@ def apply_overrides(tree: dict, overrides: list[str] | tuple[str, ...]) -> dict:
     return tree
 
 
+def recipe_tree(path: str | os.PathLike, overrides: list[str] | tuple[str, ...] = ()) -> dict:
+    """A recipe with its bases merged and ``overrides`` applied, *unresolved*: interpolations
+    such as ``${oc.env:THO_DATA,data}`` are kept (what a checkpoint stores, see :mod:`tho.portable`)."""
+    return apply_overrides(_load_tree(Path(path), ()), overrides)
+
+
 def load_recipe(
     path: str | os.PathLike,
     overrides: list[str] | tuple[str, ...] = (),
@@ -252,9 +258,7 @@ def load_recipe(
     validate: bool = True,
 ) -> DictConfig:
     """Load, inherit, override, resolve and (by default) validate a recipe."""
-    tree = _load_tree(Path(path), ())
-    tree = apply_overrides(tree, overrides)
-    cfg = OmegaConf.create(tree)
+    cfg = OmegaConf.create(recipe_tree(path, overrides))
     try:
         OmegaConf.resolve(cfg)
     except Exception as exc:  # noqa: BLE001 -- OmegaConf raises many types
@@ -303,19 +307,19 @@ def validate_recipe(cfg: DictConfig, base_dir: str | None = None) -> None:
         if dataclasses.is_dataclass(kind):
             make_config(kind, value or {}, key)
     if "loss" in plain:
-        from .losses import LossConfig
+        from .loss_config import LossConfig
 
         make_config(LossConfig, plain["loss"] or {}, "loss")
     if "pretrain" in plain:
-        from .pretrain.train import PretrainConfig
+        from .pretrain.config import PretrainConfig
 
         make_config(PretrainConfig, plain["pretrain"] or {}, "pretrain")
     if "eval" in plain:
-        from .metrics import MetricsConfig
+        from .metrics.config import MetricsConfig
 
         make_config(MetricsConfig, plain["eval"] or {}, "eval")
     if "model" in plain:
-        from .model.thonet import validate_model_config
+        from .model.config import validate_model_config
 
         validate_model_config(plain["model"], path="model")
     for dotted, kind in PLUGIN_SLOTS:

@@ -25,34 +25,11 @@ own (unweighted) so that it can be logged; the weights come from the recipe's ``
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 
 import torch
 
 from .geometry import full_precision, matrix_to_rot6d
-
-
-@dataclass
-class LossConfig:
-    """Weights of every term (supplementary defaults)."""
-
-    rot_h: float = 0.2
-    betas_h: float = 0.2
-    trans_h: float = 1.0
-    rot_o: float = 0.2
-    trans_o: float = 1.0
-    verts_h: float = 1.0
-    verts_o: float = 1.0
-    joints: float = 1.0
-    edge: float = 1.0
-    rel_dist: float = 1.0
-    vel_h: float = 0.5
-    acc_h: float = 0.1
-    reg_h: float = 1.0
-    vel_o: float = 0.5
-    acc_o: float = 0.1
-    reg_o: float = 0.5
-    init_o: float = 1.0  # not in the paper: the initialiser's own regression (module docstring)
+from .loss_config import LossConfig  # noqa: F401 -- light module (tho config); re-exported
 
 
 def masked_l1(pred: torch.Tensor, gt: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:

@@ -10,14 +10,23 @@ and built from a recipe node (a mapping with a ``name`` key plus that dataclass'
 
     block = build("temporal", recipe.model.temporal, path="model.temporal", dim=512)
 
+A plugin whose module is heavy (torch) can instead be *declared* from a light module, with its
+config dataclass, and imported only when first built; the built-ins do this so that listing
+plugins and checking a recipe need no torch::
+
+    declare("temporal", "rope_local", "tho_plugins.temporal.rope_local:RopeLocalTIAT",
+            config=RopeLocalConfig, summary="TIAT: RoPE over time + local attention mask")
+
 ``build`` validates the node against the dataclass (unknown keys name their full path and the
 closest valid key), then calls ``plugin(cfg, **wiring)``: each part gets its own small config
 plus the wiring its parent decides (widths, shared modules), never the whole recipe.
 
 Plugins are found through the entry-point group ``tho.plugins`` (each entry point names a module
 whose import registers plugins; the built-ins in ``plugins/`` use the same group), and through
-modules a recipe lists under ``imports``. Entry points are loaded lazily, on the first lookup,
-and a plugin that fails to import is recorded (``tho plugins doctor``), never fatal.
+modules a recipe lists under ``imports`` and ``$THO_PLUGINS`` (comma-separated modules, for
+development). Entry points are loaded lazily, on the first lookup, and a plugin that fails to
+import is recorded (``tho plugins doctor``), never fatal. The recipe-to-dataclass coercion lives
+in :mod:`tho.config_coercion`.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ import dataclasses
 import difflib
 import fnmatch
 import importlib
+import importlib.util
 import inspect
 import os
 import sys
@@ -33,6 +43,8 @@ import traceback
 from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Any, Callable, Mapping
+
+from .config_coercion import ConfigError, make_config, suggest, join_key, to_plain  # noqa: F401 -- re-exported
 
 KINDS = ("backbone", "human_prior", "spatial", "temporal", "datamodule", "body_model", "object")
 ENTRY_POINT_GROUP = "tho.plugins"
@@ -47,23 +59,66 @@ class RegistryError(KeyError):
         return str(self.args[0]) if self.args else ""
 
 
-class ConfigError(ValueError):
-    """A recipe node does not fit its plugin's config dataclass."""
-
-
 @dataclass(frozen=True)
 class Entry:
+    """One registered plugin.
+
+    ``obj`` is the class or factory; an entry made by :func:`declare` holds only its ``target``
+    (``"module:qualname"``) and imports it on first use, so listing plugins, showing their options
+    and validating a recipe need only the light config dataclasses, not torch.
+    """
+
     kind: str
     name: str
-    obj: Callable[..., Any]
+    target: str  # "module:qualname" of the plugin
     config: type | None
-    origin: str  # where it was defined: "module:qualname (file:line)"
     source: str  # which entry point / module registered it ("builtin", "recipe import", ...)
+    summary: str = ""  # one line; default: the first line of the plugin's (or config's) docstring
+    _box: list = field(default_factory=list, compare=False, repr=False)  # [obj] once imported
+
+    @property
+    def loaded(self) -> bool:
+        return bool(self._box)
+
+    @property
+    def obj(self) -> Callable[..., Any]:
+        if not self._box:
+            module, _, qual = self.target.partition(":")
+            try:
+                value: Any = importlib.import_module(module)
+                for part in qual.split("."):
+                    value = getattr(value, part)
+            except Exception as exc:  # noqa: BLE001 -- reported as one line naming the plugin
+                raise RegistryError(
+                    f"{self.kind} plugin {self.name!r} ({self.target}, from {self.source}) failed to import: "
+                    f"{type(exc).__name__}: {exc}".splitlines()[0] + " (details: `tho plugins doctor`)"
+                ) from exc
+            self._box.append(value)
+        return self._box[0]
+
+    @property
+    def origin(self) -> str:
+        """Where it is defined: ``module:qualname (file:line)`` once imported, else the target."""
+        return _origin(self._box[0]) if self._box else self.target
 
     @property
     def doc(self) -> str:
-        text = inspect.getdoc(self.obj) or ""
-        return text.strip().splitlines()[0] if text.strip() else ""
+        if self.summary:
+            return self.summary
+        for o in ([self._box[0]] if self._box else []) + ([self.config] if self.config is not None else []):
+            text = (inspect.getdoc(o) or "").strip()
+            if text and not (o is self.config and text.startswith(f"{o.__name__}(")):  # dataclass auto-doc
+                return text.splitlines()[0]
+        return ""
+
+    @property
+    def description(self) -> str:
+        """The full docstring (the plugin's when imported, else its config's)."""
+        for o in ([self._box[0]] if self._box else []) + ([self.config] if self.config is not None else []):
+            text = (inspect.getdoc(o) or "").strip()
+            if text and not (o is self.config and text.startswith(f"{o.__name__}(")):
+                return text
+        return self.summary
 
 
 @dataclass
@@ -74,26 +129,17 @@ class LoadFailure:
 
 
 def _origin(obj: Any) -> str:
-    mod = getattr(obj, "__module__", "?")
-    qual = getattr(obj, "__qualname__", repr(obj))
     try:
         file = inspect.getsourcefile(obj) or "?"
         line = inspect.getsourcelines(obj)[1]
         where = f"{file}:{line}"
     except (TypeError, OSError):
         where = "?"
-    return f"{mod}:{qual} ({where})"
+    return f"{_target(obj)} ({where})"
 
 
-def _same_object(a: Any, b: Any) -> bool:
-    """Re-registering the same definition is a no-op (re-imports, notebook re-runs)."""
-    if a is b:
-        return True
-    return (
-        getattr(a, "__module__", None) == getattr(b, "__module__", None)
-        and getattr(a, "__qualname__", None) == getattr(b, "__qualname__", None)
-        and getattr(a, "__module__", None) is not None
-    )
+def _target(obj: Any) -> str:
+    return f"{getattr(obj, '__module__', '?')}:{getattr(obj, '__qualname__', repr(obj))}"
 
 
 class Registry:
@@ -103,22 +149,32 @@ class Registry:
         self.kind = kind
         self._entries: dict[str, Entry] = {}
 
-    def add(self, name: str, obj: Callable[..., Any], config: type | None, source: str) -> None:
+    def add(self, name: str, obj: Callable[..., Any] | None, config: type | None, source: str, *,
+            target: str | None = None, summary: str = "") -> None:
+        """Register ``obj`` (or, with ``obj=None``, the not yet imported ``target``)."""
         if config is not None and not dataclasses.is_dataclass(config):
             raise RegistryError(
                 f"{self.kind} plugin {name!r}: config must be a dataclass, got {config!r}"
             )
+        target = target or _target(obj)
+        if ":" not in target:
+            raise RegistryError(f"{self.kind} plugin {name!r}: target must be 'module:qualname', got {target!r}")
         old = self._entries.get(name)
         if old is not None:
-            if _same_object(old.obj, obj):
-                self._entries[name] = dataclasses.replace(old, obj=obj, config=config)
+            # the same definition again (re-imports, notebook re-runs, or the module behind a
+            # declared entry registering itself) replaces the entry, keeping where it came from
+            if old.target == target and (obj is None or not old.loaded or _same_object(old.obj, obj)):
+                box = [obj] if obj is not None else list(old._box)
+                self._entries[name] = dataclasses.replace(
+                    old, config=config, summary=summary or old.summary, _box=box)
                 return
             raise RegistryError(
                 f"{self.kind} plugin name {name!r} is taken: already registered by "
-                f"{old.origin} (from {old.source}); cannot also register {_origin(obj)}. "
-                "Rename one of them."
+                f"{old.origin} (from {old.source}); cannot also register "
+                f"{_origin(obj) if obj is not None else target}. Rename one of them."
             )
-        self._entries[name] = Entry(self.kind, name, obj, config, _origin(obj), source)
+        self._entries[name] = Entry(self.kind, name, target, config, source, summary,
+                                    [obj] if obj is not None else [])
 
     def names(self) -> list[str]:
         return sorted(self._entries)
@@ -138,6 +194,17 @@ class Registry:
                 f"unknown {self.kind} {name!r}. Available: {', '.join(avail) or '(none)'}.{hint}{extra}"
             )
         return self._entries[name]
+
+
+def _same_object(a: Any, b: Any) -> bool:
+    """Re-registering the same definition is a no-op (re-imports, notebook re-runs)."""
+    if a is b:
+        return True
+    return (
+        getattr(a, "__module__", None) == getattr(b, "__module__", None)
+        and getattr(a, "__qualname__", None) == getattr(b, "__qualname__", None)
+        and getattr(a, "__module__", None) is not None
+    )
 
 
 @dataclass
@@ -161,15 +228,23 @@ def registry(kind: str) -> Registry:
     return _state.registries[kind]
 
 
-def register(kind: str, name: str, config: type | None = None) -> Callable[[Any], Any]:
+def register(kind: str, name: str, config: type | None = None, *, summary: str = "") -> Callable[[Any], Any]:
     """Decorator: register ``obj`` as the ``kind`` plugin ``name`` with config dataclass ``config``."""
     reg = registry(kind)
 
     def deco(obj: Any) -> Any:
-        reg.add(name, obj, config, _state.current_source)
+        reg.add(name, obj, config, _state.current_source, summary=summary)
         return obj
 
     return deco
+
+
+def declare(kind: str, name: str, target: str, config: type | None = None, *, summary: str = "") -> None:
+    """Register the ``kind`` plugin ``name`` without importing it: ``target`` is
+    ``"module:qualname"``, imported on first build. ``config`` must live in a light module (no
+    torch), so ``tho plugins list|show`` and ``tho config`` stay fast; ``summary`` is the line
+    ``tho plugins list`` shows (default: the config's docstring)."""
+    registry(kind).add(name, None, config, _state.current_source, target=target, summary=summary)
 
 
 # --------------------------------------------------------------------------- plugin discovery
@@ -183,7 +258,7 @@ def _import_source(module: str, source: str) -> bool:
         # were registered as "direct import": they come from this entry point all the same
         for reg in _state.registries.values():
             for name, e in list(reg._entries.items()):
-                mod = getattr(e.obj, "__module__", "") or ""
+                mod = e.target.partition(":")[0]
                 if e.source == "direct import" and (mod == module or mod.startswith(module + ".")):
                     reg._entries[name] = dataclasses.replace(e, source=source)
         return True
@@ -251,9 +326,24 @@ def import_modules(modules: list[str] | tuple[str, ...], *, base_dir: str | None
         _state.imported.add(mod)
 
 
-def failures() -> list[LoadFailure]:
+def failures(*, import_all: bool = False) -> list[LoadFailure]:
+    """Plugin sources that failed to load; ``import_all`` also imports every declared plugin
+    (``tho plugins doctor``: a declared plugin's module is otherwise imported on first build)."""
     load_plugins()
-    return list(_state.failures)
+    out = list(_state.failures)
+    if import_all:
+        for reg in _state.registries.values():
+            for e in list(reg._entries.values()):
+                try:
+                    e.obj
+                except RegistryError as exc:
+                    cause = exc.__cause__ or exc
+                    out.append(LoadFailure(
+                        f"{e.kind} {e.name} = {e.target} ({e.source})",
+                        f"{type(cause).__name__}: {cause}".splitlines()[0],
+                        "".join(traceback.format_exception(type(cause), cause, cause.__traceback__)),
+                    ))
+    return out
 
 
 def get(kind: str, name: str) -> Entry:
@@ -273,125 +363,6 @@ def list_plugins(kind: str = "*", pattern: str = "*") -> list[Entry]:
 
 
 # --------------------------------------------------------------------------- building
-def _suggest(key: str, valid: list[str]) -> str:
-    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
-    return f" Did you mean {close[0]!r}?" if close else ""
-
-
-def _join(path: str, key: str) -> str:
-    return f"{path}.{key}" if path else key
-
-
-def to_plain(node: Any) -> Any:
-    """A recipe node (OmegaConf container) as plain Python containers, resolved; others unchanged."""
-    try:
-        from omegaconf import DictConfig, ListConfig, OmegaConf
-
-        if isinstance(node, (DictConfig, ListConfig)):
-            return OmegaConf.to_container(node, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return node
-
-
-def make_config(config_cls: type, values: Mapping[str, Any], path: str) -> Any:
-    """Instantiate dataclass ``config_cls`` from ``values``, strictly; nested dataclasses allowed."""
-    fields = {f.name: f for f in dataclasses.fields(config_cls) if f.init}
-    unknown = [k for k in values if k not in fields]
-    if unknown:
-        k = unknown[0]
-        raise ConfigError(
-            f"unknown config key {_join(path, k)!r}.{_suggest(k, list(fields))} "
-            f"Valid keys under {path or 'the root'}: {', '.join(sorted(fields))}."
-        )
-    kwargs = {}
-    hints = _type_hints(config_cls)
-    for name, f in fields.items():
-        if name not in values:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise ConfigError(f"missing required config key {_join(path, name)!r}")
-            continue
-        kwargs[name] = _coerce(values[name], hints.get(name, Any), _join(path, name))
-    try:
-        return config_cls(**kwargs)
-    except ConfigError:
-        raise
-    except (ValueError, TypeError) as e:  # a dataclass's own __post_init__ checks: say where
-        raise ConfigError(f"{path or 'recipe'}: {e}") from e
-
-
-def _type_hints(cls: type) -> dict[str, Any]:
-    import typing
-
-    try:
-        return typing.get_type_hints(cls)
-    except Exception:  # noqa: BLE001 -- unresolvable forward refs: skip checking
-        return {}
-
-
-def _coerce(value: Any, hint: Any, path: str) -> Any:
-    """Check ``value`` against the annotation ``hint``; int -> float is the only conversion."""
-    import typing
-
-    origin = typing.get_origin(hint)
-    args = typing.get_args(hint)
-    if hint is Any or hint is object:
-        return value
-    if origin is typing.Union or (origin is not None and str(origin) == "<class 'types.UnionType'>"):
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for a in args:
-            if a is type(None):
-                continue
-            try:
-                return _coerce(value, a, path)
-            except ConfigError as exc:
-                errors.append(str(exc))
-        raise ConfigError(errors[0] if errors else f"{path}: bad value {value!r}")
-    if origin is typing.Literal:
-        if value not in args:
-            raise ConfigError(f"{path!r} must be one of {list(args)}, got {value!r}{_suggest(str(value), [str(a) for a in args])}")
-        return value
-    if dataclasses.is_dataclass(hint):
-        if isinstance(value, hint):
-            return value
-        if not isinstance(value, Mapping):
-            raise ConfigError(f"{path!r} must be a mapping, got {value!r}")
-        return make_config(hint, value, path)
-    if origin in (list, tuple, typing.Sequence) or hint in (list, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{path!r} must be a list, got {value!r}")
-        item = args[0] if args else Any
-        if origin is tuple and args and args[-1] is not Ellipsis:
-            if len(args) != len(value):
-                raise ConfigError(f"{path!r} must have {len(args)} items, got {len(value)}")
-            return tuple(_coerce(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-        conv = [_coerce(v, item, f"{path}[{i}]") for i, v in enumerate(value)]
-        return tuple(conv) if origin is tuple else conv
-    if origin in (dict, typing.Mapping) or hint is dict:
-        if not isinstance(value, Mapping):
-            raise ConfigError(f"{path!r} must be a mapping, got {value!r}")
-        return dict(value)
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{path!r} must be a number, got {value!r}")
-        return float(value)
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{path!r} must be an integer, got {value!r}")
-        return value
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{path!r} must be true or false, got {value!r}")
-        return value
-    if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{path!r} must be a string, got {value!r}")
-        return value
-    return value
-
-
 def node_name(node: Any, kind: str, path: str) -> str:
     node = to_plain(node)
     if isinstance(node, str):
@@ -410,7 +381,7 @@ def validate(kind: str, node: Any, path: str = "") -> Any:
     if entry.config is None:
         if values:
             k = next(iter(values))
-            raise ConfigError(f"unknown config key {_join(path, k)!r}: {kind} {name!r} takes no options")
+            raise ConfigError(f"unknown config key {join_key(path, k)!r}: {kind} {name!r} takes no options")
         return None
     return make_config(entry.config, values, path)
 

@@ -43,8 +43,9 @@ from typing import Any
 
 import numpy as np
 
+from .body_model_config import GENDERS  # noqa: F401 -- the order of THO's gender indices
+
 MODEL_TYPES = ("smpl", "smplh", "smplx")
-GENDERS = ("neutral", "male", "female")  # the order of THO's gender indices
 NUM_JOINTS = {"smpl": 24, "smplh": 52, "smplx": 55}
 SOURCES = {
     "smpl": "https://smpl.is.tue.mpg.de (SMPL for Python)",

@@ -19,28 +19,16 @@ and never redistributes the DINOv3 weights; loading a state dict without them is
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
-
 import torch
 from torch import nn
 
 from tho.nn import tokens_as_map
-from tho.registry import register
 
+from .config import DINOv3Config  # noqa: F401 -- light module (tho plugins list / tho config)
 from .dinov3_weights import NORMALIZATIONS, VARIANTS, checkpoint_normalization, hf_config, load_dinov3
 
 IMAGENET_MEAN, IMAGENET_STD = NORMALIZATIONS["imagenet"]
 _DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
-
-
-@dataclass
-class DINOv3Config:
-    checkpoint: str = ""  # transformers folder, timm file or Meta .pth (see dinov3_weights)
-    variant: Literal["vits16", "vits16plus", "vitb16", "vitl16", "vith16plus"] = "vitl16"
-    random_init: bool = False  # no weights, same speed: for benchmarks only
-    precision: Literal["fp32", "bf16", "fp16"] = "fp32"  # ViT compute dtype, also that of the features
-    normalization: Literal["auto", "imagenet", "sat493m"] = "auto"  # input mean / std (see the module doc)
 
 
 def resolve_normalization(cfg: DINOv3Config) -> str:
@@ -60,7 +48,6 @@ def resolve_normalization(cfg: DINOv3Config) -> str:
     return cfg.normalization
 
 
-@register("backbone", "dinov3", config=DINOv3Config)
 class DINOv3Backbone(nn.Module):
     """Frozen DINOv3 ViT. ``forward(rgb [B, 3, S, S] in [0, 1]) -> [B, C, S/16, S/16]``: the
     patch tokens viewed as a map (channels-last memory, no copy), in the ViT's dtype."""

@@ -13,26 +13,14 @@ initialisation (fixed and saved with the model).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import torch
 from torch import nn
 
 from tho.nn import TransformerLayer, tokens_as_map
-from tho.registry import register
 
+from .config import StandinViTConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 from .dinov3 import IMAGENET_MEAN, IMAGENET_STD
-
-
-@dataclass
-class StandinViTConfig:
-    patch_size: int = 16
-    width: int = 128
-    depth: int = 4
-    heads: int = 4
-    ffn_ratio: float = 4.0
-    frozen: bool = False
-    checkpoint: str = ""  # a `tho pretrain` weights file; "" = own initialisation
 
 
 def sincos_2d(h: int, w: int, dim: int, device: torch.device) -> torch.Tensor:
@@ -49,7 +37,6 @@ def sincos_2d(h: int, w: int, dim: int, device: torch.device) -> torch.Tensor:
     return nn.functional.pad(code, (0, dim - 4 * quarter))
 
 
-@register("backbone", "standin_vit", config=StandinViTConfig)
 class StandinViT(nn.Module):
     """Small ViT. ``forward(rgb [B, 3, S, S] in [0, 1]) -> [B, width, S/patch, S/patch]``."""
 

@@ -7,18 +7,12 @@ Model files: https://smpl.is.tue.mpg.de ("SMPL for Python"). Accepted layouts un
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
-from tho.body_model import BodyModel, BodyModelConfig, load_gendered
-from tho.registry import register
+from tho.body_model import BodyModel, load_gendered
 
-
-@dataclass
-class SMPLConfig(BodyModelConfig):
-    """SMPL model files from https://smpl.is.tue.mpg.de."""
+from .config import SMPLConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 
-@register("body_model", "smpl", config=SMPLConfig)
 class SMPL(BodyModel):
     """SMPL body. It has no finger joints: ``hand_pose`` is ignored and its two hand joints
     (22, 23) stay at rest."""

@@ -10,18 +10,12 @@ PCA). Model files: https://mano.is.tue.mpg.de (Downloads: "Extended SMPL+H model
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
-from tho.body_model import BodyModel, BodyModelConfig, load_gendered
-from tho.registry import register
+from tho.body_model import BodyModel, load_gendered
 
-
-@dataclass
-class SMPLHConfig(BodyModelConfig):
-    """SMPL-H model files from https://mano.is.tue.mpg.de (or AMASS)."""
+from .config import SMPLHConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 
-@register("body_model", "smplh", config=SMPLHConfig)
 class SMPLH(BodyModel):
     """SMPL-H body: root, 21 body joints, then 15 left and 15 right finger joints."""
 

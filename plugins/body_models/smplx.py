@@ -9,18 +9,12 @@ eyes and expression stay at zero.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
-from tho.body_model import BodyModel, BodyModelConfig, load_gendered
-from tho.registry import register
+from tho.body_model import BodyModel, load_gendered
 
-
-@dataclass
-class SMPLXConfig(BodyModelConfig):
-    """SMPL-X model files from https://smpl-x.is.tue.mpg.de."""
+from .config import SMPLXConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 
-@register("body_model", "smplx", config=SMPLXConfig)
 class SMPLX(BodyModel):
     """SMPL-X body: root, 21 body joints, jaw and two eyes (at rest), then 15 + 15 finger joints."""
 

@@ -32,43 +32,26 @@ from __future__ import annotations
 import json
 import os
 import re
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Optional
 
 import cv2
 import numpy as np
 
 from tho.data.body import params_to_frame
 from tho.data.check import DatasetReport, SequenceStats, check_records, check_templates, log_summary, spread
-from tho.data.config import DataConfig
 from tho.data.datamodule import THODataModule
 from tho.data.record import GroundTruth, SequenceRecord
 from tho.data.splits import read_split
 from tho.geometry import np_axis_angle_to_matrix
-from tho.registry import make_config, register
+from tho.registry import make_config
+
+from .config import BehaveConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 SUBJECT_GENDERS = {f"Sub0{i}": "male" for i in range(1, 6)} | {f"Sub0{i}": "female" for i in range(6, 9)}
 SMPL_FILE = "smpl_fit_all.npz"
 OBJECT_FILE = "object_fit_all.npz"
 FRAME_RE = re.compile(r"^t\d+\.\d+$")
-
-
-@dataclass
-class BehaveConfig(DataConfig):
-    """Where the BEHAVE tree is and how to read it (paths relative to ``root`` unless absolute)."""
-
-    root: str = ""
-    split: str = "split.json"
-    view: int = 1
-    sequences_dir: str = "sequences"
-    params_dir: str = "behave-30fps-params-v1"
-    calibs_dir: str = "calibs"
-    split_gap_s: float = 0.5
-    min_frames: int = 8
-    min_visible_ratio: float = 0.0
-    missing_sequences: Literal["error", "skip"] = "error"
-    verify_frames: bool = True
 
 
 def _names(files: set[str], *candidates: str) -> Optional[str]:
@@ -421,7 +404,6 @@ class BehaveReader:
         return report
 
 
-@register("datamodule", "behave", config=BehaveConfig)
 class BehaveDataModule(THODataModule):
     """BEHAVE (30 fps annotations, one Kinect view; VisTracker's split)."""
 

@@ -38,7 +38,6 @@ import json
 import os
 import pickle
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -46,13 +45,13 @@ import numpy as np
 
 from tho.data.body import params_to_frame
 from tho.data.check import DatasetReport, SequenceStats, check_records, check_templates, log_summary, spread
-from tho.data.config import DataConfig
 from tho.data.datamodule import THODataModule
 from tho.data.record import GroundTruth, SequenceRecord
 from tho.data.splits import read_split
 from tho.geometry import np_axis_angle_to_matrix
-from tho.registry import make_config, register
+from tho.registry import make_config
 
+from .config import InterCapConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 from ..objects.intercap import CATEGORIES
 
 # The subjects' genders. InterCap's own fitting code picks the male SMPL-X model for subjects 01,
@@ -96,35 +95,6 @@ def calibration_set(subject: int, motion: int) -> str:
         return "third"
     return "first"  # subjects 01-03 motions 1-7, subject 04 motions 1-7
 
-
-def _default_test_subjects() -> list[int]:
-    return [9, 10]
-
-
-def _default_fit_files() -> list[str]:
-    return ["res_1.pkl", "res_2.pkl"]
-
-
-@dataclass
-class InterCapConfig(DataConfig):
-    """Where the InterCap tree is and how to read it (paths relative to ``root`` unless absolute).
-
-    ``calib_dir``: empty picks ``<calib_root>/calibration_<set>`` per sequence
-    (:func:`calibration_set`); a folder pins that one for every sequence.
-    """
-
-    root: str = ""
-    camera: int = 1
-    images_dir: str = "RGBD_Images"
-    fits_dir: str = "Res"
-    fit_files: list[str] = field(default_factory=_default_fit_files)
-    calib_root: str = "Data"
-    calib_dir: str = ""
-    image_size: tuple[int, int] = (1920, 1080)
-    test_subjects: list[int] = field(default_factory=_default_test_subjects)
-    split: str = ""
-    hand_flat_mean: bool = False
-    min_frames: int = 8
 
 
 def _number(name: str) -> Optional[int]:
@@ -461,7 +431,6 @@ class InterCapReader:
         )
 
 
-@register("datamodule", "intercap", config=InterCapConfig)
 class InterCapDataModule(THODataModule):
     """InterCap (SMPL-X ground truth, one camera; test subjects 09 and 10)."""
 

@@ -22,9 +22,8 @@ GVHMR saw it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Optional
 
 import numpy as np
 import torch
@@ -32,23 +31,13 @@ import torch
 from tho.data.body import pelvis_joints
 from tho.data.record import SequenceRecord
 from tho.geometry import np_axis_angle_to_matrix, project
-from tho.registry import register
+
+from .config import GVHMRConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 RESULT_FILE = "hmr4d_results.pt"
 SMPLX_VERTICES = 10475
 SMPLX_CHUNK = 128  # frames per SMPL-X call
 DEMO_COMMAND = "python tools/demo/demo.py --video <frames_dir>/<video>.mp4 -s --output_root <results_dir>"
-
-
-@dataclass
-class GVHMRConfig:
-    """Where the GVHMR results are and how to turn them into the project's human."""
-
-    results_dir: str = ""
-    mesh: Literal["direct", "smplx2smpl"] = "direct"
-    smplx2smpl: str = ""
-    smplx_model_dir: str = ""
-    match_intrinsics: bool = True
 
 
 def load_result(path: Path) -> dict:
@@ -76,7 +65,6 @@ def load_result(path: Path) -> dict:
     return out
 
 
-@register("human_prior", "gvhmr", config=GVHMRConfig)
 class GVHMRPrior:
     """SMPL-X in-camera motion from a static-camera GVHMR run, per video."""
 
@@ -134,6 +122,12 @@ class GVHMRPrior:
         ).eval()
 
     # ------------------------------------------------------------------ per video
+    def intrinsics(self, video: str) -> Optional[np.ndarray]:
+        """The camera GVHMR assumed for ``video`` (``K_fullimg`` of its first frame) ``[3, 3]``, or
+        None when its result has none (``tho predict`` uses it for a user's video)."""
+        data = load_result(Path(self.cfg.results_dir) / video / RESULT_FILE)
+        return None if "K" not in data else np.asarray(data["K"][0], dtype=np.float32)
+
     def result(self, record: SequenceRecord) -> dict:
         """The parsed result of the record's video, checked against the video's length."""
         if self._cache is not None and self._cache[0] == record.video:

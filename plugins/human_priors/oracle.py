@@ -13,7 +13,6 @@ as a fixed estimator's output would be.
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -22,7 +21,8 @@ from scipy.ndimage import correlate1d
 from tho.data.body import record_gt_pelvis
 from tho.data.record import SequenceRecord
 from tho.geometry import np_axis_angle_to_matrix
-from tho.registry import register
+
+from .config import OracleConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 
 def correlated_noise(rng: np.random.Generator, length: int, dims: int, smoothness: float) -> np.ndarray:
@@ -41,20 +41,6 @@ def correlated_noise(rng: np.random.Generator, length: int, dims: int, smoothnes
     return correlate1d(white, kernel, axis=0, mode="constant")[radius : radius + length]
 
 
-@dataclass
-class OracleConfig:
-    """Noise levels (standard deviations) of the oracle prior; all zero = exact ground truth."""
-
-    body_rot_deg: float = 5.0
-    root_rot_deg: float = 3.0
-    transl_m: float = 0.02
-    depth_m: float = 0.08
-    betas: float = 0.3
-    smoothness: float = 8.0
-    seed: int = 0
-
-
-@register("human_prior", "oracle", config=OracleConfig)
 class OraclePrior:
     """Ground-truth human motion plus temporally correlated, depth-biased noise."""
 

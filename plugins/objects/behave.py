@@ -46,11 +46,36 @@ CATEGORIES = (
     "yogaball",
     "yogamat",
 )
+# what `tho plugins list object` says of each (BEHAVE's own object names, spelled out)
+DESCRIPTIONS = {
+    "backpack": "a backpack",
+    "basketball": "a basketball (sphere)",
+    "boxlarge": "a large cardboard box",
+    "boxlong": "a long cardboard box",
+    "boxmedium": "a medium cardboard box",
+    "boxsmall": "a small cardboard box",
+    "boxtiny": "a tiny cardboard box",
+    "chairblack": "a black office chair",
+    "chairwood": "a wooden chair",
+    "keyboard": "a computer keyboard",
+    "monitor": "a computer monitor",
+    "plasticcontainer": "a plastic storage container (axial)",
+    "stool": "a stool (axial)",
+    "suitcase": "a suitcase",
+    "tablesmall": "a small table",
+    "tablesquare": "a square table",
+    "toolbox": "a toolbox",
+    "trashbin": "a trash bin (axial)",
+    "yogaball": "a yoga ball (sphere)",
+    "yogamat": "a rolled yoga mat",
+}
 
 for _name in CATEGORIES:
+    _template = SPECIAL_TEMPLATES.get(_name, f"objects/{_name}/{_name}_f1000.ply")
     define_category(
         _name,
-        SPECIAL_TEMPLATES.get(_name, f"objects/{_name}/{_name}_f1000.ply"),
+        _template,
         symmetry=SYMMETRY.get(_name, "none"),
         module=__name__,
+        description=f"BEHAVE: {DESCRIPTIONS[_name]}; template {_template}",
     )

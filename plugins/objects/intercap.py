@@ -24,5 +24,19 @@ CATEGORIES = {
 }
 SYMMETRY = {"intercap_football": "sphere", "intercap_bottle": "axial", "intercap_cup": "axial"}
 
+DESCRIPTIONS = {
+    "intercap_suitcase": "a suitcase",
+    "intercap_skateboard": "a skateboard",
+    "intercap_football": "a football (sphere)",
+    "intercap_umbrella": "an umbrella",
+    "intercap_tennisracket": "a tennis racket",
+    "intercap_toolbox": "a toolbox",
+    "intercap_chair01": "a chair (object 01)",
+    "intercap_bottle": "a bottle (axial)",
+    "intercap_cup": "a cup (axial)",
+    "intercap_chair02": "a chair (object 10)",
+}
+
 for _id, _name in CATEGORIES.items():
-    define_category(_name, f"objs/{_id}.ply", symmetry=SYMMETRY.get(_name, "none"), module=__name__)
+    define_category(_name, f"objs/{_id}.ply", symmetry=SYMMETRY.get(_name, "none"), module=__name__,
+                    description=f"InterCap: {DESCRIPTIONS[_name]}; template objs/{_id}.ply")

@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Optional
 
 import torch
 from torch import nn
 
-from tho.registry import register
+from .config import NoSpatialConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 
-@dataclass
-class NoSpatialConfig:
-    """No options."""
-
-
-@register("spatial", "none", config=NoSpatialConfig)
 class NoSpatial(nn.Module):
     """Identity on the object tokens. ``(obj [B, N_o, D], human [B, N_h, D] | None) -> obj``."""
 

@@ -22,21 +22,14 @@ heatmap of Fig. 5; it is computed (outside the fused attention kernel) only whil
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Optional
 
 import torch
 from torch import nn
 
 from tho.nn import MLP, MultiHeadAttention
-from tho.registry import register
 
-
-@dataclass
-class SCATConfig:
-    heads: int = 8
-    ffn_ratio: float = 4.0
-    dropout: float = 0.0
+from .config import SCATConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 
 class _PostLNAttention(nn.Module):
@@ -58,7 +51,6 @@ class _PostLNAttention(nn.Module):
         return self.norm2(x + self.drop(self.ffn(x))), weights
 
 
-@register("spatial", "scat", config=SCATConfig)
 class SCAT(nn.Module):
     """OR then HI. ``forward(obj [B, N_o, D], human [B, N_h, D]) -> [B, N_o, D]``."""
 
@@ -78,7 +70,6 @@ class SCAT(nn.Module):
         return f
 
 
-@register("spatial", "or_only", config=SCATConfig)
 class OcclusionRefinementOnly(SCAT):
     """SCAT without HI ("w/ OR", Table 2): object self-attention only; ``last_attention`` is None."""
 

@@ -15,28 +15,16 @@ across windows.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Optional
 
 import torch
 from torch import nn
 
 from tho.nn import TransformerLayer
-from tho.registry import register
+
+from .config import APESlidingConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 
-@dataclass
-class APESlidingConfig:
-    layers: int = 12
-    heads: int = 8
-    ffn_ratio: float = 4.0
-    window: int = 64  # positions with a learned embedding = longest training clip
-    stride: Optional[int] = None  # between inference windows; None = window // 2
-    dropout: float = 0.0
-    norm_first: bool = True
-
-
-@register("temporal", "ape_sliding", config=APESlidingConfig)
 class APESlidingTransformer(nn.Module):
     """APE transformer, sliding windows at inference. ``[B, T, D], mask [B, T] -> [B, T, D]``."""
 

@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Optional
 
 import torch
 from torch import nn
 
-from tho.registry import register
+from .config import NoTemporalConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 
-@dataclass
-class NoTemporalConfig:
-    """No options."""
-
-
-@register("temporal", "none", config=NoTemporalConfig)
 class NoTemporal(nn.Module):
     """Identity over time: single-frame prediction. ``[B, T, D] -> [B, T, D]``."""
 

@@ -12,28 +12,16 @@ computed in chunks (:func:`tho.nn.local_attention`), O(T * L) memory for any T.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Optional
 
 import torch
 from torch import nn
 
 from tho.nn import RotaryEmbedding, TransformerLayer
-from tho.registry import register
+
+from .config import RopeLocalConfig  # noqa: F401 -- light module (tho plugins list / tho config)
 
 
-@dataclass
-class RopeLocalConfig:
-    layers: int = 12
-    heads: int = 8
-    ffn_ratio: float = 4.0  # FFN hidden = 4 x 512 = 2048 (supplementary)
-    window: int = 64  # L: frame t attends to s iff |t - s| < L
-    dropout: float = 0.0
-    norm_first: bool = True  # pre-LN; False = post-LN (see tho.nn.transformer)
-    rope_theta: float = 10000.0
-
-
-@register("temporal", "rope_local", config=RopeLocalConfig)
 class RopeLocalTIAT(nn.Module):
     """TIAT (RoPE + local mask). ``forward(x [B, T, D], mask [B, T] | None) -> [B, T, D]``."""
 

@@ -7,36 +7,19 @@ masks, takes the human prior and makes the interaction-centric crops (paper Sec.
 into Lightning.
 """
 
-from .check import DatasetReport, SequenceStats, check_dataset
-from .collate import collate
-from .config import CropConfig, DataConfig
-from .crop import crop_affine, crop_box, crop_frame
-from .datamodule import THODataModule
-from .dataset import ClipDataset
-from .objects import ObjectCategory, ObjectTemplate, define_category, farthest_point_sampling
-from .record import GroundTruth, SequenceRecord
-from .sampler import RandomClipSampler
-from .splits import Split, read_split
+from tho.lazy import attach
 
-__all__ = [
-    "ClipDataset",
-    "CropConfig",
-    "DataConfig",
-    "DatasetReport",
-    "GroundTruth",
-    "ObjectCategory",
-    "ObjectTemplate",
-    "RandomClipSampler",
-    "SequenceRecord",
-    "SequenceStats",
-    "Split",
-    "THODataModule",
-    "check_dataset",
-    "collate",
-    "crop_affine",
-    "crop_box",
-    "crop_frame",
-    "define_category",
-    "farthest_point_sampling",
-    "read_split",
-]
+# imported on first use: a light submodule (e.g. the configs) must not import torch through here
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "check": ["DatasetReport", "SequenceStats", "check_dataset"],
+    "collate": ["collate"],
+    "config": ["CropConfig", "DataConfig"],
+    "crop": ["crop_affine", "crop_box", "crop_frame"],
+    "datamodule": ["THODataModule"],
+    "dataset": ["ClipDataset"],
+    "objects": ["ObjectCategory", "ObjectTemplate", "define_category"],
+    "..farthest_points": ["farthest_point_sampling"],
+    "record": ["GroundTruth", "SequenceRecord"],
+    "sampler": ["RandomClipSampler"],
+    "splits": ["Split", "read_split"],
+})

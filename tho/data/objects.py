@@ -31,7 +31,8 @@ from pathlib import Path
 from typing import Literal, Optional
 
 import numpy as np
-import trimesh
+
+from tho.farthest_points import farthest_from_centroid, farthest_point_sampling  # noqa: F401 -- re-exported
 
 Symmetry = Literal["none", "axial", "sphere"]
 Up = Literal["y", "-y", "z", "-z", "x", "-x"]
@@ -100,6 +101,8 @@ def template_from_spec(spec: str) -> tuple[str, tuple[np.ndarray, np.ndarray]]:
         raise UserError(f"--template {spec!r}: {exc}") from None
     if not Path(path).is_file():
         raise UserError(f"--template {spec!r}: mesh file {path} not found")
+    import trimesh  # heavy: imported where a mesh is read, not to register categories
+
     try:
         mesh = trimesh.load(path, process=False, force="mesh")
     except Exception as exc:  # noqa: BLE001 -- trimesh raises many types; say which file
@@ -108,27 +111,6 @@ def template_from_spec(spec: str) -> tuple[str, tuple[np.ndarray, np.ndarray]]:
     if len(faces) == 0:
         raise UserError(f"--template {spec!r}: {path} has no triangles (a point cloud?); give a triangle mesh")
     return name, (orient_template(verts, up=keys.get("up", "y"), scale=scale), faces)
-
-
-def farthest_point_sampling(points: np.ndarray, k: int, start: Optional[int] = None) -> np.ndarray:
-    """Indices of ``k`` farthest-point samples of ``points [N, 3]`` (deterministic).
-
-    Starts from ``start`` or, by default, the point farthest from the centroid, then repeatedly
-    adds the point farthest from the chosen set.
-    """
-    points = np.asarray(points, dtype=np.float64)
-    n = len(points)
-    if k > n:
-        raise ValueError(f"cannot choose {k} farthest points out of {n}")
-    if start is None:
-        start = int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))
-    chosen = np.empty(k, dtype=np.int64)
-    chosen[0] = start
-    dist = np.linalg.norm(points - points[start], axis=1)
-    for i in range(1, k):
-        chosen[i] = int(np.argmax(dist))
-        dist = np.minimum(dist, np.linalg.norm(points - points[chosen[i]], axis=1))
-    return chosen
 
 
 def symmetry_axis_of(samples: np.ndarray) -> np.ndarray:
@@ -197,11 +179,14 @@ class ObjectTemplate:
             raise ValueError(f"object template {name!r}{where}: face indices outside [0, {len(verts)})")
         offset = verts.mean(0)
         verts = verts - offset
+        import trimesh  # heavy: imported where a template is built, not to register categories
+
         mesh = trimesh.Trimesh(verts, faces, process=False)
         if mesh.area <= 0:
             raise ValueError(f"object template {name!r}{where}: the mesh has zero surface area")
         samples, _ = trimesh.sample.sample_surface(mesh, max(SURFACE_SAMPLES, 32 * num_points), seed=0)
-        points = samples[farthest_point_sampling(samples, num_points)]
+        # FPS from the sample farthest from the centroid (tho.farthest_points: why this start)
+        points = samples[farthest_point_sampling(samples, num_points, start=farthest_from_centroid(samples))]
         axis = None
         if symmetry == "axial":
             axis = (
@@ -232,6 +217,8 @@ class ObjectTemplate:
 
 @functools.lru_cache(maxsize=64)
 def _load_cached(path: str, mtime: int, kwargs: tuple) -> ObjectTemplate:
+    import trimesh
+
     try:
         mesh = trimesh.load(path, process=False, force="mesh")
     except Exception as exc:  # noqa: BLE001 -- trimesh raises many types; say which file
@@ -299,6 +286,7 @@ def define_category(
     symmetry_axis: Optional[tuple[float, float, float]] = None,
     up: Up = "y",
     module: str = "",
+    description: str = "",
 ) -> type:
     """Register the ``object`` plugin ``name``; returns its config dataclass.
 
@@ -308,7 +296,8 @@ def define_category(
     THO's +y; ``scale``: its units -> metres. The config's fields (``template``, ``symmetry``,
     ``scale``, ``symmetry_axis``, ``up``) default to the arguments, so a recipe may override any
     of them under ``data.objects.<name>``; a category defined from a mesh has ``template: ""``
-    (a recipe may still point it at a file).
+    (a recipe may still point it at a file). ``description`` is the line ``tho plugins list
+    object`` shows (default: the template and symmetry).
     """
     from tho.registry import register
 
@@ -331,9 +320,11 @@ def define_category(
             "category": name,
             "mesh": mesh,  # a class attribute, not a recipe key
             "__doc__": f"Object category {name!r}: template path relative to the dataset root"
-            + (" (default: a mesh given in memory)." if mesh is not None else "."),
+            + (" (default: a mesh given in memory)." if mesh is not None else ".")
+            + (f" {description}." if description else ""),
         },
     )
     config.__module__ = module or __name__
-    register("object", name, config=config)(make_category)
+    summary = description or f"object category {name!r}: template {template or '(a mesh in memory)'}, symmetry {symmetry}"
+    register("object", name, config=config, summary=summary)(make_category)
     return config

@@ -10,45 +10,16 @@ surface samples). torchmetrics classes (DDP-correct):
 :class:`AccObject`. The recipe's ``eval:`` section is a :class:`MetricsConfig`.
 """
 
-from __future__ import annotations
+from tho.lazy import attach
 
-from .alignment import PROTOCOLS, acceleration_segments, align_sequence, alignment_windows, fit_alignment
-from .chamfer import chamfer_distance, nearest_neighbor_distances
-from .config import MetricsConfig
-from .hoi_metrics import AccHuman, AccObject, CDCombined, CDHuman, CDObject, HOIMetrics, V2VObject
-from .procrustes import SimilarityTransform, similarity_procrustes
-from .sampling import face_areas, sample_surface, surface_uniforms
-from .sequence import CM_PER_M, METRIC_KEYS, MetricInputError, SequenceErrors, evaluate_sequence, frame_uniforms
-from .vertex_errors import acceleration_error, second_difference, v2v_error
-
-__all__ = [
-    "PROTOCOLS",
-    "CM_PER_M",
-    "METRIC_KEYS",
-    "AccHuman",
-    "AccObject",
-    "CDCombined",
-    "CDHuman",
-    "CDObject",
-    "HOIMetrics",
-    "MetricInputError",
-    "MetricsConfig",
-    "SequenceErrors",
-    "SimilarityTransform",
-    "V2VObject",
-    "acceleration_error",
-    "acceleration_segments",
-    "align_sequence",
-    "alignment_windows",
-    "chamfer_distance",
-    "evaluate_sequence",
-    "face_areas",
-    "fit_alignment",
-    "frame_uniforms",
-    "nearest_neighbor_distances",
-    "sample_surface",
-    "second_difference",
-    "similarity_procrustes",
-    "surface_uniforms",
-    "v2v_error",
-]
+# imported on first use: a light submodule (e.g. the configs) must not import torch through here
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "alignment": ["PROTOCOLS", "acceleration_segments", "align_sequence", "alignment_windows", "fit_alignment"],
+    "chamfer": ["chamfer_distance", "nearest_neighbor_distances"],
+    "config": ["MetricsConfig"],
+    "hoi_metrics": ["AccHuman", "AccObject", "CDCombined", "CDHuman", "CDObject", "HOIMetrics", "V2VObject"],
+    "procrustes": ["SimilarityTransform", "similarity_procrustes"],
+    "sampling": ["face_areas", "sample_surface", "surface_uniforms"],
+    "sequence": ["CM_PER_M", "METRIC_KEYS", "MetricInputError", "SequenceErrors", "evaluate_sequence", "frame_uniforms"],
+    "vertex_errors": ["acceleration_error", "second_difference", "v2v_error"],
+})

@@ -34,8 +34,7 @@ concatenation, without writing the ``[N, P, C + 3]`` concatenation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal, NamedTuple, Optional
+from typing import NamedTuple, Optional
 
 import torch
 from torch import nn
@@ -43,22 +42,8 @@ from torch import nn
 from tho.geometry import apply_rigid, project
 from tho.nn import MLP, bilinear_sample
 
+from .config import VertexEncoderConfig  # noqa: F401 -- light module (tho config); re-exported
 from .object_init import ObjectInitializer
-
-
-@dataclass
-class VertexEncoderConfig:
-    mlp_layers: int = 2  # of each point MLP (C + 3 -> D) and of the object initialiser
-    init_hidden: int = 512  # hidden width of the object initialiser's MLP
-    # frame of the appended (x, y, z): "camera" = world/camera coordinates, as the paper writes;
-    # "pelvis" = relative to the prior pelvis position (translation removed, no rotation)
-    xyz_frame: Literal["camera", "pelvis"] = "camera"
-    feature_stride: Optional[int] = None  # crop pixels per feature cell; None = the backbone's stride
-    # let gradients flow through the object points' sampling locations (see the module docstring)
-    sampling_gradient: bool = False
-    # initialise the first-layer columns of (x, y, z) as a 3-input layer of their own (uniform
-    # +-1/sqrt(3)) instead of as 3 of C + 3 inputs (+-1/sqrt(C + 3)); see the module docstring
-    balanced_xyz_init: bool = True
 
 
 class EncodedFrame(NamedTuple):

@@ -33,8 +33,6 @@ gradient on the very first step; the rest of the network does from the second st
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal, Optional
 
 import torch
 from torch import nn
@@ -42,18 +40,10 @@ from torch import nn
 from tho.geometry import full_precision, matrix_to_rot6d, rot6d_to_matrix
 from tho.nn import MLP
 
+from .config import HeadsConfig  # noqa: F401 -- light module (tho config); re-exported
 from .object_init import IDENTITY_6D, human_to_world
 
 NUM_BODY_JOINTS = 21  # SMPL / SMPL-H / SMPL-X body_pose, without the root
-
-
-@dataclass
-class HeadsConfig:
-    hidden: Optional[int] = None  # hidden width; None = the model width
-    layers: int = 2
-    num_betas: int = 10
-    # what the object head corrects: the prior pelvis frame (smooth) or the per-frame initialisation
-    object_reference: Literal["pelvis", "init"] = "pelvis"
 
 
 @full_precision  # rotation products in fp32 under autocast

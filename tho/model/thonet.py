@@ -22,58 +22,19 @@ skipped.
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, field
-from typing import Any, Literal, Mapping, Optional
+from typing import Any, Mapping, Optional
 
 import torch
-from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 from tho import registry
-from tho.registry import ConfigError, make_config
+from tho.registry import ConfigError
 
-from .encoder import VertexEncoder, VertexEncoderConfig
-from .heads import NUM_BODY_JOINTS, HeadsConfig, HumanHead, ObjectHead
+from .config import PLUGIN_NODES, THONetConfig, validate_model_config  # noqa: F401 -- light module (tho config); re-exported
+from .encoder import VertexEncoder
+from .heads import NUM_BODY_JOINTS, HumanHead, ObjectHead
 from .token_sampling import human_token_indices
-from .tokenizer import GlobalMotionTokenizer, TokenizerConfig, global_context
-
-
-@dataclass
-class THONetConfig:
-    dim: int = 512  # the shared latent width (supplementary)
-    n_human_tokens: int = 431  # N_h prior vertices, FPS on the neutral template (token_sampling)
-    n_joint_tokens: int = 22  # V^J: the body joints (pelvis + the 21 of body_pose)
-    use_global_token: bool = True  # f^g in the tokenizer; False = the "w/o f^g" ablation
-    # start the object initialiser (and the pelvis-frame object head) at the training set's mean
-    # object pose relative to the pelvis instead of at the pelvis (:mod:`.mean_init`)
-    object_mean_init: bool = True
-    # the human frame the object is regressed in (initialiser and pelvis-frame head): "pelvis" =
-    # the prior pelvis' position and orientation; "pelvis_position" = its position with the
-    # camera's axes (what the crop shows directly; no product with the noisy root rotation)
-    object_frame: Literal["pelvis", "pelvis_position"] = "pelvis"
-    backbone_chunk: int = 64  # frames per pass of the per-frame stage (backbone .. tokenizer)
-    encoder: VertexEncoderConfig = field(default_factory=VertexEncoderConfig)
-    tokenizer: TokenizerConfig = field(default_factory=TokenizerConfig)
-    heads: HeadsConfig = field(default_factory=HeadsConfig)
-    backbone: dict[str, Any] = field(default_factory=lambda: {"name": "dinov3"})
-    spatial: dict[str, Any] = field(default_factory=lambda: {"name": "scat"})
-    temporal: dict[str, Any] = field(default_factory=lambda: {"name": "rope_local"})
-
-
-PLUGIN_NODES = (("backbone", "backbone"), ("spatial", "spatial"), ("temporal", "temporal"))
-
-
-def validate_model_config(node: Mapping[str, Any], path: str = "model") -> THONetConfig:
-    """Check a recipe's ``model:`` node (core keys and the three plugin nodes) -> config."""
-    if isinstance(node, DictConfig):
-        node = OmegaConf.to_container(node, resolve=True)
-    cfg = make_config(THONetConfig, node or {}, path)
-    for key, kind in PLUGIN_NODES:
-        registry.validate(kind, getattr(cfg, key), f"{path}.{key}")
-    for key in ("dim", "n_human_tokens", "n_joint_tokens", "backbone_chunk"):
-        if getattr(cfg, key) < 1:
-            raise ConfigError(f"{path}.{key} must be >= 1, got {getattr(cfg, key)}")
-    return cfg
+from .tokenizer import GlobalMotionTokenizer, global_context
 
 
 def build_thonet(cfg_node: Mapping[str, Any], *, body_model: nn.Module, path: str = "model") -> "THONet":

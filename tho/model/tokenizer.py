@@ -27,7 +27,6 @@ decodes it. ``false`` gives the paper's formula.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Optional
 
 import torch
@@ -35,11 +34,7 @@ from torch import nn
 
 from tho.nn import MLP
 
-
-@dataclass
-class TokenizerConfig:
-    mlp_layers: int = 2  # of MLP_O, MLP_J and MLP_G
-    init_pose_token: bool = True  # + Linear(initial object pose) (module docstring)
+from .config import TokenizerConfig  # noqa: F401 -- light module (tho config); re-exported
 
 
 def global_context(pelvis: torch.Tensor, box: torch.Tensor, image_size: torch.Tensor) -> torch.Tensor:

@@ -168,7 +168,9 @@ def video_input(
     if intrinsics:
         K, k_note = parse_intrinsics(intrinsics), f"given ({intrinsics})"
     else:
-        K_gvhmr = _gvhmr_intrinsics(Path(gvhmr))
+        # the prior plugin knows its file format; the core asks it through its interface only
+        camera = getattr(prior, "intrinsics", None)
+        K_gvhmr = camera(name) if callable(camera) else None
         if K_gvhmr is not None:
             K, k_note = K_gvhmr, "GVHMR's K_fullimg (the camera GVHMR assumed)"
         else:
@@ -211,9 +213,3 @@ def video_input(
     )
 
 
-def _gvhmr_intrinsics(result: Path) -> Optional[np.ndarray]:
-    """The camera of a GVHMR result (``K_fullimg`` of its first frame), if it has one."""
-    from tho_plugins.human_priors.gvhmr import load_result
-
-    data = load_result(result / GVHMR_FILE if result.is_dir() else result)
-    return None if "K" not in data else np.asarray(data["K"][0], dtype=np.float32)
