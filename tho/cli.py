@@ -2,12 +2,15 @@
 
     tho fit RECIPE|RUN_DIR [k=v ...] [--ckpt last|best|PATH]
     tho validate|test RECIPE|RUN_DIR [k=v ...] --ckpt last|best|PATH
-    tho config RECIPE [k=v ...]
-    tho plugins list [KIND] [PATTERN] | tho plugins doctor
+    tho config RECIPE|RUN_DIR [k=v ...] [--all]
+    tho plugins list [RECIPE] [KIND] [PATTERN] | tho plugins show NAME [KIND] | tho plugins doctor
     tho data synth --out DIR ... | tho data check ROOT --dataset behave|intercap | tho data prepare intercap ROOT
+    tho completion bash|zsh | tho --version
 
-Heavy imports (torch, lightning, plugins) happen inside the verbs, so `tho --help` is instant and
-works even when an installed third-party plugin is broken.
+Heavy imports (torch, lightning) happen inside the verbs that need them, so `tho --help` works
+even when an installed third-party plugin is broken, and the verbs that only read recipes and
+plugin metadata (`config`, `plugins list|show`) start in well under a second and a half
+(`python tools/bench_cli.py`).
 """
 
 from __future__ import annotations
@@ -45,8 +48,13 @@ def _at_least_one(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     ap = argparse.ArgumentParser(prog="tho", description="THO: real-time 4D human-object interaction reconstruction.",
-                                 epilog="--debug (anywhere) or THO_DEBUG=1: show the traceback of an error.")
+                                 epilog="--debug (anywhere) or THO_DEBUG=1: show the traceback of an error. Plugins: installed "
+                                 "packages' `tho.plugins` entry points, a recipe's `imports:` and $THO_PLUGINS "
+                                 "(comma-separated modules, e.g. THO_PLUGINS=my_pkg.blocks) register them.")
+    ap.add_argument("--version", action="version", version=f"tho {__version__}")
     sub = ap.add_subparsers(dest="verb", metavar="VERB")
     sub.required = True
 
@@ -71,20 +79,41 @@ def build_parser() -> argparse.ArgumentParser:
                            help="also compute penetration, contact precision/recall, floating and foot skating")
 
     p = sub.add_parser("config", help="print the resolved recipe", description="Load, inherit, override and "
-                       "validate a recipe, then print it as YAML.")
+                       "validate a recipe, then print it as YAML. With --all: every value in effect, the defaults "
+                       "of every section and plugin included, each with its source (the recipe file, one of its "
+                       "bases, an override or the default).")
     p.add_argument("target", metavar="RECIPE|RUN_DIR")
     p.add_argument("overrides", nargs="*", metavar="k=v")
+    p.add_argument("--all", action="store_true", help="every value in effect (defaults included) with its source")
 
-    p = sub.add_parser("plugins", help="list plugins or diagnose plugin loading",
-                       description="List registered plugins, or show plugins that failed to load.")
-    psub = p.add_subparsers(dest="plugins_verb", metavar="list|doctor")
+    p = sub.add_parser("plugins", help="list, show or diagnose plugins",
+                       description="List registered plugins, show one plugin's options and docs, or show plugins "
+                       "that failed to load. Plugins come from installed packages' `tho.plugins` entry points, "
+                       "from $THO_PLUGINS (comma-separated module names, for development) and from a recipe's "
+                       "`imports:` (give the recipe to `plugins list`).")
+    psub = p.add_subparsers(dest="plugins_verb", metavar="list|show|doctor")
     psub.required = True
     pl = psub.add_parser("list", help="kind, name, origin and doc of every plugin", description="List plugins; "
-                         "KIND and PATTERN accept shell wildcards (e.g. `tho plugins list temporal 'rope*'`).")
-    pl.add_argument("kind", nargs="?", default="*")
-    pl.add_argument("pattern", nargs="?", default="*")
+                         "KIND and PATTERN accept shell wildcards (e.g. `tho plugins list temporal 'rope*'`). A "
+                         "recipe file first also lists the plugins its `imports:` register "
+                         "(`tho plugins list my_recipe.yaml temporal`).")
+    pl.add_argument("kind", nargs="?", default="*", metavar="[RECIPE] KIND")
+    pl.add_argument("pattern", nargs="*", default=["*"], metavar="PATTERN")
+    pw = psub.add_parser("show", help="a plugin's options (types, defaults, comments) and docs",
+                         description="Show a plugin's options with their types, defaults and comments, and its docs "
+                         "(e.g. `tho plugins show rope_local`; KIND when the name is taken by several kinds, e.g. "
+                         "`tho plugins show none temporal`).")
+    pw.add_argument("name")
+    pw.add_argument("kind", nargs="?", default=None)
+    pw.add_argument("--recipe", default=None, help="a recipe whose `imports:` register the plugin")
     psub.add_parser("doctor", help="show plugin import failures with tracebacks",
-                    description="Import every plugin entry point and report failures.")
+                    description="Import every plugin entry point and every declared plugin module, and report "
+                    "failures.")
+
+    p = sub.add_parser("completion", help="print a shell completion script",
+                       description="Print a completion script: `eval \"$(tho completion bash)\"` in ~/.bashrc, or "
+                       "`tho completion zsh > ~/.zfunc/_tho` with ~/.zfunc on $fpath.")
+    p.add_argument("shell", choices=["bash", "zsh"])
 
     p = sub.add_parser("data", help="synthetic world and dataset checks", description="Dataset tools.")
     dsub = p.add_subparsers(dest="data_verb", metavar="synth|check|prepare")
@@ -203,16 +232,17 @@ def _seed(cfg) -> None:
     L.seed_everything(int(cfg.get("seed", 0)), workers=True, verbose=False)
 
 
-def _fresh(cfg):
+def _fresh(cfg, source=None):
     """The datamodule and the freshly initialised THOSystem that `tho fit` starts from; also
-    `tho test --ckpt untrained`, so the baseline is exactly that starting point."""
+    `tho test --ckpt untrained`, so the baseline is exactly that starting point. ``source``: the
+    unresolved recipe the checkpoints keep (tho.portable)."""
     from .system import THOSystem
     from .trainer import build_datamodule
 
     _seed(cfg)  # before anything is built
     dm = build_datamodule(cfg)
     dm.prepare_data()  # e.g. generates the synthetic world, whose body-model files THOSystem reads
-    system = THOSystem(cfg)
+    system = THOSystem(cfg, recipe_source=source)
     if system.net.cfg.object_mean_init:  # the starting point is part of the untrained network
         system.net.start_object_at_mean(dm.dataset("train").records)
     return dm, system
@@ -228,7 +258,7 @@ def cmd_fit(args) -> int:
     ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if ctx.existing else None)
     if runmod.env_rank() == 0:
         runmod.check_fit_target(ctx, ckpt, overwrite=args.overwrite)  # never replaces a run silently
-    dm, model = _fresh(ctx.cfg)
+    dm, model = _fresh(ctx.cfg, ctx.source)
     check_ranks(ctx.cfg, dm, ("val",))  # before the launcher starts the other processes
     if ckpt is not None:
         check_state_dict(read_checkpoint(ckpt), model, ckpt)
@@ -242,11 +272,15 @@ def cmd_fit(args) -> int:
 
 
 def _load_for_eval(args, verb: str):
-    """(recipe, datamodule, model, output dir) of `tho validate|test`."""
+    """(recipe, datamodule, model, output dir) of `tho validate|test`.
+
+    A stored recipe (checkpoint or run directory) is resolved where it is used (tho.portable): a
+    missing asset is an error naming it, and no dataset is generated for it."""
     from omegaconf import OmegaConf
 
+    from . import portable
     from . import run as runmod
-    from .config import apply_overrides, from_container
+    from .config import from_container
     from .preflight import check_out_dir, load_system, read_checkpoint
     from .trainer import build_datamodule
 
@@ -257,8 +291,10 @@ def _load_for_eval(args, verb: str):
         if not args.ckpt or args.ckpt in ("last", "best", "untrained"):
             raise SystemExit(f"tho {verb}: give RECIPE|RUN_DIR, or --ckpt PATH to a checkpoint file")
         ckpt = runmod.resolve_ckpt(args.ckpt, None)
-        stored = read_checkpoint(ckpt)["hyper_parameters"]["recipe"]
-        cfg = from_container(apply_overrides(stored, args.overrides))
+        recipe, source = portable.recipe_of_checkpoint(read_checkpoint(ckpt), args.overrides)
+        portable.check_assets(recipe, source, what=f"tho {verb} --ckpt {ckpt}")
+        cfg = from_container(recipe)
+        stored = True
         out = Path(args.out) if args.out else Path(ckpt).resolve().parent.parent / verb
     else:
         ctx = runmod.prepare(args.target, args.overrides, verb, write=False)
@@ -266,15 +302,19 @@ def _load_for_eval(args, verb: str):
             raise SystemExit(f"tho {verb}: --ckpt last|best|untrained|PATH is required")
         if args.ckpt == "untrained":  # the baseline: the network `tho fit` starts from (same seed)
             out = check_out_dir(Path(args.out) if args.out else ctx.run_dir / f"{verb}_untrained", "--out")
-            fresh = _fresh(ctx.cfg)
+            fresh = _fresh(ctx.cfg, ctx.source)
             runmod.commit(ctx, verb, args.overrides)
             return (ctx.cfg, *fresh, out)
         ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if runmod.is_run_dir(ctx.run_dir) else None)
         cfg = ctx.cfg
+        stored = ctx.existing
+        if stored:
+            portable.check_assets(OmegaConf.to_container(cfg), ctx.source, what=f"tho {verb} {ctx.run_dir}")
         out = Path(args.out) if args.out else ctx.run_dir / verb
     check_out_dir(out, "--out")
     _seed(cfg)
     dm = build_datamodule(cfg)
+    dm.make_missing_data = not stored  # a stored run's dataset is found, never made anew here
     dm.prepare_data()
     model = load_system(ckpt, OmegaConf.to_container(cfg, resolve=True))
     if ctx is not None:
@@ -344,15 +384,44 @@ def cmd_config(args) -> int:
     from .config import to_yaml
 
     ctx = runmod.prepare(args.target, args.overrides, "config", write=False)
-    print(to_yaml(ctx.cfg), end="")
+    if not args.all:
+        print(to_yaml(ctx.cfg), end="")
+        return 0
+    from omegaconf import OmegaConf
+
+    from .config_effective import effective_recipe, format_with_sources, sources
+
+    tree = effective_recipe(ctx.cfg)
+    if runmod.is_run_dir(args.target):  # a run directory: its config.yaml is one resolved layer
+        stored = OmegaConf.to_container(OmegaConf.load(Path(args.target) / runmod.CONFIG_NAME))
+        labels = sources(None, args.overrides, tree, stored=stored, stored_label=f"{Path(args.target) / runmod.CONFIG_NAME}")
+    else:
+        labels = sources(args.target, args.overrides, tree)
+    print(format_with_sources(tree, labels), end="")
     return 0
+
+
+def _recipe_imports(recipe: str) -> None:
+    """Register the plugins a recipe's `imports:` name (and nothing else of it is checked)."""
+    from .config import load_recipe
+    from .registry import import_modules
+
+    cfg = load_recipe(recipe, validate=False)
+    if cfg.get("imports"):
+        import_modules(list(cfg.imports), base_dir=str(Path(recipe).resolve().parent))
 
 
 def cmd_plugins(args) -> int:
     from . import registry
 
     if args.plugins_verb == "list":
-        entries = registry.list_plugins(args.kind, args.pattern)
+        kind, patterns = args.kind, list(args.pattern)
+        if kind.endswith((".yaml", ".yml")) or Path(kind).is_file():
+            _recipe_imports(kind)
+            kind, patterns = (patterns[0], patterns[1:] or ["*"]) if patterns != ["*"] else ("*", ["*"])
+        if len(patterns) > 1:
+            raise registry.RegistryError(f"plugins list: expected [RECIPE] [KIND] [PATTERN], got extra {patterns[1:]}")
+        entries = registry.list_plugins(kind, patterns[0])
         w = max([len(e.name) for e in entries] + [4])
         for e in entries:
             print(f"{e.kind:<12} {e.name:<{w}}  {e.source:<40}  {e.doc}")
@@ -360,11 +429,31 @@ def cmd_plugins(args) -> int:
         if fails:
             print(f"\n{len(fails)} plugin source(s) failed to load; run `tho plugins doctor`.", file=sys.stderr)
         return 0
-    fails = registry.failures()
+    if args.plugins_verb == "show":
+        from .plugin_info import describe
+
+        if args.recipe:
+            _recipe_imports(args.recipe)
+        found = [e for e in registry.list_plugins(args.kind or "*", args.name)]
+        if not found:
+            registry.get(args.kind, args.name) if args.kind else None  # the error with suggestions
+            names = sorted({e.name for e in registry.list_plugins()})
+            import difflib
+
+            close = difflib.get_close_matches(args.name, names, n=3, cutoff=0.5)
+            hint = f" Did you mean {', '.join(map(repr, close))}?" if close else " See `tho plugins list`."
+            raise registry.RegistryError(f"no plugin named {args.name!r}.{hint}")
+        if len(found) > 1:
+            kinds = ", ".join(e.kind for e in found)
+            print(f"{args.name!r} names {len(found)} plugins ({kinds}); give the kind, e.g. "
+                  f"`tho plugins show {args.name} {found[0].kind}`. All of them:\n", file=sys.stderr)
+        print("\n".join(describe(e) for e in found), end="")
+        return 0
+    fails = registry.failures(import_all=True)
     n = len(registry.list_plugins())
     print(f"{n} plugins registered.")
     if not fails:
-        print("All plugin entry points loaded.")
+        print("All plugin entry points and plugin modules loaded.")
         return 0
     for f in fails:
         print(f"\nFAILED: {f.source}\n  {f.error}\n" + "\n".join("    " + ln for ln in f.traceback.rstrip().splitlines()))
@@ -449,6 +538,13 @@ def cmd_params(args) -> int:
     return 0
 
 
+def cmd_completion(args) -> int:
+    from .completion import SHELLS
+
+    print(SHELLS[args.shell](build_parser()), end="")
+    return 0
+
+
 def cmd_sweep(args) -> int:
     from .sweep import _read, collect, run_sweep
 
@@ -468,7 +564,7 @@ VERBS = {"fit": cmd_fit, "validate": cmd_eval, "test": cmd_eval, "config": cmd_c
          "plugins": cmd_plugins, "data": cmd_data,
          "sweep": cmd_sweep, "params": cmd_params,
          "predict": cmd_predict, "cache": cmd_cache, "bench": cmd_bench,
-         "pretrain": cmd_pretrain}
+         "pretrain": cmd_pretrain, "completion": cmd_completion}
 
 
 def main(argv: list[str] | None = None) -> int:
