@@ -127,7 +127,8 @@ def load_system(path: str | os.PathLike, recipe: Mapping | None = None, what: st
     from .system import THOSystem
 
     data = read_checkpoint(path, what)
-    system = THOSystem(dict(recipe) if recipe is not None else data["hyper_parameters"]["recipe"])
+    hp = data["hyper_parameters"]
+    system = THOSystem(dict(recipe) if recipe is not None else hp["recipe"], recipe_source=hp.get("recipe_source"))
     check_state_dict(data, system, path, what)
     system.on_load_checkpoint(data)
     system.load_state_dict(data["state_dict"], strict=True)

@@ -21,10 +21,12 @@ import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Optional
 
 from omegaconf import DictConfig, OmegaConf
 
-from .config import ConfigError, apply_overrides, from_container, load_recipe, to_yaml
+from . import portable
+from .config import ConfigError, apply_overrides, from_container, load_recipe, recipe_tree, to_yaml
 
 CONFIG_NAME = "config.yaml"
 
@@ -34,6 +36,7 @@ class RunContext:
     cfg: DictConfig
     run_dir: Path
     existing: bool  # the directory existed before (resume / re-evaluate)
+    source: Optional[dict] = None  # the unresolved recipe and its folder (tho.portable)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -133,14 +136,19 @@ def prepare(target: str | os.PathLike, overrides: list[str], verb: str, *, write
     if target.is_dir():
         if not is_run_dir(target):
             raise ConfigError(f"{target} is a directory without {CONFIG_NAME}: not a THO run directory")
-        tree = OmegaConf.to_container(OmegaConf.load(target / CONFIG_NAME), resolve=True)
-        tree = apply_overrides(tree, overrides)
+        source = portable.read_run_source(target)
+        if source is not None:  # resolved again here: the run may be used from another folder
+            tree = portable.resolve_here(source, overrides)
+        else:
+            tree = OmegaConf.to_container(OmegaConf.load(target / CONFIG_NAME), resolve=True)
+            tree = apply_overrides(tree, overrides)
         cfg = from_container(tree)
-        ctx = RunContext(cfg, target, existing=True)
+        ctx = RunContext(cfg, target, existing=True, source=source)
     else:
         cfg = load_recipe(target, overrides)
         run_dir = new_run_dir(cfg, target)
-        ctx = RunContext(cfg, run_dir, existing=run_dir.exists() and is_run_dir(run_dir))
+        ctx = RunContext(cfg, run_dir, existing=run_dir.exists() and is_run_dir(run_dir),
+                         source=portable.capture(recipe_tree(target, overrides)))
     os.environ[ENV_RUN_DIR] = str(ctx.run_dir)
     if write:
         commit(ctx, verb, overrides)
@@ -160,6 +168,8 @@ def commit(ctx: RunContext, verb: str, overrides: list[str]) -> None:
     # eval.num_samples=...`) records them in meta.json / overrides.txt but never rewrites it
     if verb == "fit" or not ctx.existing:
         atomic_write_text(ctx.run_dir / CONFIG_NAME, to_yaml(ctx.cfg))
+        if ctx.source is not None:  # the same unresolved, for use from other folders (tho.portable)
+            portable.write_run_source(ctx.run_dir, ctx.source)
     write_meta(ctx.run_dir, verb, overrides)
 
 

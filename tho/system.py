@@ -40,10 +40,12 @@ def _as_dict(recipe: Any) -> dict:
 
 
 class THOSystem(L.LightningModule):
-    def __init__(self, recipe: dict):
+    def __init__(self, recipe: dict, recipe_source: dict | None = None):
+        """``recipe``: the resolved recipe; ``recipe_source``: the same unresolved, with the folder
+        it was resolved in (:mod:`tho.portable`), stored so the checkpoint works from anywhere."""
         super().__init__()
         recipe = _as_dict(recipe)
-        self.save_hyperparameters({"recipe": recipe})
+        self.save_hyperparameters({"recipe": recipe, "recipe_source": recipe_source})
         self.cfg = from_container(recipe, validate=True)
         from .metrics import MetricsConfig
         from .metrics.protocol_metrics import ProtocolMetrics

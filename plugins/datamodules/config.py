@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from tho.data.config import DataConfig
+from tho.synth.options import WorldOptions
 
 
 def _default_test_subjects() -> list[int]:
@@ -66,3 +67,5 @@ class SyntheticConfig(BehaveConfig):
     world_seed: int = 0
     width: int = 320
     height: int = 240
+    # generator phenomena (approach walk, fast motion, noisy masks): tho/synth/options.py
+    world: WorldOptions = field(default_factory=WorldOptions)

@@ -9,32 +9,15 @@ synthetic demo exercises the same code path as the real dataset.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from tho.data.check import DatasetReport
-from tho.registry import make_config, register
-from tho.synth.options import WorldOptions
+from tho.registry import make_config
 
-from .behave import BehaveConfig, BehaveDataModule, BehaveReader
-
-
-@dataclass
-class SyntheticConfig(BehaveConfig):
-    """The world's size (``sequences`` x ``frames`` at ``width`` x ``height``) and seed, plus
-    every ``behave`` reading option."""
-
-    root: str = "data/synthetic"
-    sequences: int = 24
-    frames: int = 90
-    world_seed: int = 0
-    width: int = 320
-    height: int = 240
-    # generator phenomena (approach walk, fast motion, noisy masks): tho/synth/options.py
-    world: WorldOptions = field(default_factory=WorldOptions)
+from .config import SyntheticConfig  # noqa: F401 -- light module (tho plugins list / tho config)
+from .behave import BehaveDataModule, BehaveReader
 
 
-@register("datamodule", "synthetic", config=SyntheticConfig)
 class SyntheticDataModule(BehaveDataModule):
     """The synthetic world in the BEHAVE layout (generated on first use; CPU-sized)."""
 
@@ -45,6 +28,7 @@ class SyntheticDataModule(BehaveDataModule):
         return ensure_world(
             c.root, sequences=c.sequences, frames=c.frames, seed=c.world_seed, width=c.width, height=c.height,
             options=c.world,
+            create=self.make_missing_data,
         )
 
     def prepare_data(self) -> None:

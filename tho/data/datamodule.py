@@ -62,6 +62,11 @@ def _head(records: list[SequenceRecord], max_frames: int) -> list[SequenceRecord
 class THODataModule(L.LightningDataModule):
     """Base datamodule; ``cfg`` is the plugin's config (a :class:`DataConfig` subclass)."""
 
+    # a dataset that can be made (the synthetic world) is made when missing only while this is
+    # True; evaluating a stored checkpoint or run sets it False, so that a missing dataset is an
+    # error naming it, never a new one written into the current folder
+    make_missing_data: bool = True
+
     def __init__(self, cfg: DataConfig, *, body_model_cfg: Any, seed: int = 0):
         super().__init__()
         self.cfg = cfg

@@ -68,16 +68,17 @@ def _check_args(args: argparse.Namespace) -> None:
         raise InputError(f"--frames needs {', '.join(missing)} too (see `tho predict --help`)")
 
 
-def load_system(ckpt: str, overrides: list[str], device: str):
-    """The checkpoint's THOSystem (recipe overridden by ``overrides``), in eval mode on ``device``."""
+def load_system(ckpt: str, overrides: list[str], device: str, asset_keys: tuple[str, ...] = ("body_model.model_dir",)):
+    """The checkpoint's THOSystem (recipe overridden by ``overrides``), in eval mode on ``device``;
+    the ``asset_keys`` folders must exist (:func:`tho.portable.check_assets`)."""
     import torch
 
-    from tho.config import apply_overrides
+    from tho import portable
     from tho.preflight import load_system as load_checked, read_checkpoint
 
-    recipe = None
-    if overrides:  # the stored recipe, overridden (checked like any recipe)
-        recipe = apply_overrides(read_checkpoint(ckpt)["hyper_parameters"]["recipe"], overrides)
+    # the stored recipe resolved here (environment, this folder, else the training folder)
+    recipe, source = portable.recipe_of_checkpoint(read_checkpoint(ckpt), overrides)
+    portable.check_assets(recipe, source, what=f"tho predict --ckpt {ckpt}", keys=asset_keys)
     system = load_checked(ckpt, recipe)
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -100,7 +101,9 @@ def predict(args: argparse.Namespace) -> list[Path]:
     _check_args(args)
     check_out_dir(args.out, "--out")
     progress = not args.quiet
-    system = load_system(args.ckpt, args.overrides, args.device)
+    # a dataset sequence needs the dataset (unless --data-root gives it), a user's video only the body model
+    assets = ("data.root", "body_model.model_dir") if args.sequence and not args.data_root else ("body_model.model_dir",)
+    system = load_system(args.ckpt, args.overrides, args.device, asset_keys=assets)
     out = Path(args.out)
     staging = Staging(out)
     try:

@@ -364,9 +364,11 @@ def ensure_world(
     templates: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
     views: tuple[int, ...] = (1,),
     options: WorldOptions | None = None,
+    create: bool = True,
 ) -> Path:
     """``out`` if it already holds this world (same parameters and generator version), else
-    :func:`generate_world` with these arguments (``workers`` does not change the content)."""
+    :func:`generate_world` with these arguments (``workers`` does not change the content).
+    ``create=False``: a missing or different world is a :class:`FileNotFoundError` instead."""
     out = Path(out)
     views = tuple(sorted({int(v) for v in views}))
     options = options or WorldOptions()
@@ -374,6 +376,14 @@ def ensure_world(
     manifest = read_manifest(out)
     if _matches(manifest, want):
         return out
+    if not create:
+        have = "no synthetic world" if manifest is None else f"a world with other parameters ({manifest.get('params')})"
+        raise FileNotFoundError(
+            f"the synthetic world is not at {out.resolve()} ({have} there); expected {want['params']} "
+            f"(generator {GENERATOR_VERSION}). Point paths.synthetic (THO_DATA) at it, or make it with "
+            f"`tho data synth --out {out} --sequences {sequences} --frames {frames} --seed {seed} "
+            f"--width {width} --height {height}`"
+        )
     if manifest is not None and (manifest.get("params") or {}).get("templates") and not templates:
         raise FileExistsError(
             f"{out} holds a synthetic world with user templates (tho data synth --template); regenerating it "
