@@ -301,6 +301,7 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
     # seed-major: every row has a first seed's result before any row gets its second
     queue = sorted(todo, key=lambda t: (sweep.seeds or [None]).index(t.seed))
     failed: list[str] = []
+    finished = 0
     start = time.time()
     env = dict(os.environ, THO_NO_PROGRESS="1")
     if max_parallel > 1 and "OMP_NUM_THREADS" not in env:
@@ -341,7 +342,8 @@ def run_sweep(path: Path, out: Path, *, max_parallel: int = 1, demo: bool = Fals
             else:
                 log.close()
                 del running[name]
-                print(f"[sweep] {name} done ({time.time() - start:.0f} s since sweep start)")
+                finished += 1
+                print(f"[sweep] {name} done ({sweep_eta(finished, len(todo) - len(failed), time.time() - start)})")
     collect(path, out, sweep=sweep)
     if failed:
         causes = "; ".join(f"{n}: {_failure_cause(out / n / 'sweep.log')}" for n in failed)
@@ -370,6 +372,17 @@ def _failure_cause(log: Path) -> str:
         return "no log"
     errors = [ln for ln in lines if ": error: " in ln or ln.startswith(("Error", "ValueError", "RuntimeError"))]
     return (errors or lines or ["no output"])[-1][:300]
+
+
+def sweep_eta(finished: int, total: int, elapsed: float) -> str:
+    """``3/8 runs, 12m04s elapsed, ETA 20m07s``: the runs still to go at the rate finished ones
+    came in (with --max-parallel N that rate already counts N at once)."""
+    from .progress import duration
+
+    text = f"{finished}/{total} runs, {duration(elapsed)} elapsed"
+    if 0 < finished < total:
+        text += f", ETA {duration(elapsed / finished * (total - finished))}"
+    return text
 
 
 # --------------------------------------------------------------------------- collecting

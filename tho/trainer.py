@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import lightning as L
@@ -11,6 +10,7 @@ from omegaconf import DictConfig
 
 from . import registry
 from .config import LoggingConfig, TrainerConfig, section
+from .progress import mode as progress_mode
 
 MONITOR = "val/cd_c"
 
@@ -57,6 +57,12 @@ def build_trainer(cfg: DictConfig, run_dir: Path, *, for_eval: bool = False, **e
             from .val_clip import ValidationClip
 
             callbacks.append(ValidationClip(run_dir, frames=wb.video_frames, fps=wb.video_fps))
+    # a bar on a terminal, plain lines in a log file (tho.progress), none with THO_NO_PROGRESS
+    progress = progress_mode() if t.enable_progress_bar else "off"
+    if progress == "text":
+        from .progress_callback import LightningTextProgress
+
+        callbacks.append(LightningTextProgress())
     kwargs = dict(
         default_root_dir=str(run_dir),
         max_epochs=t.max_epochs,
@@ -73,7 +79,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path, *, for_eval: bool = False, **e
         limit_val_batches=t.limit_val_batches,
         num_sanity_val_steps=t.num_sanity_val_steps,
         deterministic=t.deterministic,
-        enable_progress_bar=t.enable_progress_bar and not os.environ.get("THO_NO_PROGRESS"),
+        enable_progress_bar=progress != "off",
         callbacks=callbacks,
         logger=build_loggers(cfg, run_dir) if not for_eval else False,
         enable_checkpointing=not for_eval,

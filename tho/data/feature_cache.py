@@ -327,8 +327,8 @@ def build_feature_cache(
     key and weights is reused as it is; an interrupted build resumes.
     """
     import lightning as L
-    from tqdm import tqdm
 
+    from tho.progress import bar as progress_bar
     from tho.system import THOSystem
 
     recipe = _plain(cfg)
@@ -368,12 +368,12 @@ def build_feature_cache(
         (i, s, min(chunk, len(r) - s)) for i, r in enumerate(records) if i not in done for s in range(0, len(r), chunk)
     ]
     loader = torch.utils.data.DataLoader(dataset, sampler=keys, batch_size=None, num_workers=dm.cfg.num_workers)
-    bar = tqdm(
+    bar = progress_bar(  # a bar on a terminal, plain lines with rate and ETA in a log
         total=sum(len(r) for r in records),
         initial=sum(len(records[i]) for i in done),
-        unit="frame",
-        desc="feature cache",
-        disable=not progress,
+        unit="frames",
+        desc="cache build",
+        enabled=progress,
     )
     for (index, start, length), item in zip(keys, loader):
         with torch.no_grad():
