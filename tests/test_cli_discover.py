@@ -3,6 +3,7 @@ per-category descriptions, recipe imports in `plugins list`, and the light verbs
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -178,3 +179,23 @@ def test_lazy_package_member_named_like_its_submodule():
               "assert callable(collate) and tho.data.collate is collate, collate\nprint('OK')")
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=REPO, timeout=300)
     assert r.returncode == 0 and "OK" in r.stdout, r.stderr[-2000:]
+
+
+def test_tho_plugins_environment_variable(tmp_path):
+    (tmp_path / "my_dev_plugins.py").write_text(textwrap.dedent('''
+        from dataclasses import dataclass
+        from tho.registry import declare
+
+        @dataclass
+        class DevCfg:
+            """A development block's options."""
+            depth: int = 3
+
+        declare("spatial", "dev_block", "my_dev_plugins_impl:Block", config=DevCfg, summary="in development")
+    '''))
+    env = dict(os.environ, PYTHONPATH=str(tmp_path), THO_PLUGINS="my_dev_plugins")
+    r = subprocess.run([sys.executable, "-m", "tho.cli", "plugins", "list", "spatial"], capture_output=True,
+                       text=True, cwd=REPO, env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    row = next(ln for ln in r.stdout.splitlines() if "dev_block" in ln)
+    assert "$THO_PLUGINS my_dev_plugins" in row and "in development" in row

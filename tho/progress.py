@@ -108,8 +108,10 @@ class TextProgress:
 
 
 def bar(iterable: Optional[Iterable] = None, *, total: Optional[int] = None, desc: str = "", unit: str = "it",
-        initial: int = 0, enabled: bool = True, **tqdm_kwargs: Any) -> Any:
-    """``tqdm(...)`` on a terminal, :class:`_TextBar` (plain lines) in a log, silent when off."""
+        initial: int = 0, enabled: bool = True, every: Optional[float] = None, **tqdm_kwargs: Any) -> Any:
+    """``tqdm(...)`` on a terminal, :class:`_TextBar` (plain lines) in a log, silent when off;
+    ``every``: seconds between lines (default ``THO_PROGRESS_EVERY``; 0 = a line per step, for
+    steps of minutes)."""
     m = mode() if enabled else "off"
     if m == "bar":
         from tqdm import tqdm
@@ -117,7 +119,7 @@ def bar(iterable: Optional[Iterable] = None, *, total: Optional[int] = None, des
         return tqdm(iterable, total=total, desc=desc, unit=unit, initial=initial, **tqdm_kwargs)
     if total is None and iterable is not None and hasattr(iterable, "__len__"):
         total = len(iterable)  # type: ignore[arg-type]
-    progress = TextProgress(desc, total, unit=unit) if m == "text" else None
+    progress = TextProgress(desc, total, unit=unit, every=every) if m == "text" else None
     if progress is not None:
         progress.n = initial
     return _TextBar(iterable, progress)

@@ -460,14 +460,18 @@ def run_speed(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     if min(args.frames) < 1 or args.chunk < 1 or args.repeats < 1:
         raise SystemExit("tho bench: --frames, --chunk and --repeats must be >= 1")
+    from tho.progress import bar as progress_bar
+
     results = []
-    for precision in args.precision:
-        for frames in args.frames:
-            if args.in_process:
-                results.append(bench_once(args.config, args.recipe, precision, frames, device=device,
-                                          chunk=args.chunk, hop=args.hop, skip=skip, repeats=args.repeats))
-            else:
-                results.append(_measure_in_subprocess(args, precision, frames))
+    todo = [(precision, frames) for precision in args.precision for frames in args.frames]
+    # measurements take minutes each: a progress line (rate, ETA) after every one in a log
+    for precision, frames in progress_bar(todo, desc="bench", unit="measurements", every=0,
+                                          enabled=not args.in_process):
+        if args.in_process:
+            results.append(bench_once(args.config, args.recipe, precision, frames, device=device,
+                                      chunk=args.chunk, hop=args.hop, skip=skip, repeats=args.repeats))
+        else:
+            results.append(_measure_in_subprocess(args, precision, frames))
     out = Path(args.out or f"runs/bench/speed_{args.config}.json")
     write_json(out, {"runs": results, "ratios": length_ratios(results)})
     print(format_table(results), end="")
