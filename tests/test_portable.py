@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 
 from conftest import DEMO, run_tho, tiny_overrides
+from tho import portable
+from tho.config_coercion import ConfigError
 
 
 def _relative_world_overrides(world: Path, run_dir: Path) -> list[str]:
@@ -91,3 +93,44 @@ def test_after_the_world_moved(trained, tmp_path):
         assert not (b / "data").exists()
     finally:
         shutil.move(str(moved), str(a / "data"))
+
+
+def _source(origin: Path) -> dict:
+    tree = {"paths": {"data": "${oc.env:THO_DATA,data}", "synthetic": "${paths.data}/synthetic"},
+            "data": {"name": "synthetic", "root": "${paths.synthetic}"},
+            "body_model": {"name": "smplh", "model_dir": "${paths.synthetic}/body_models"}}
+    return portable.capture(tree, origin)
+
+
+def test_resolve_here_rules(tmp_path, monkeypatch):
+    """Unit level: environment first, then this folder, then the training folder; overrides kept."""
+    a, b, moved = tmp_path / "a", tmp_path / "b", tmp_path / "moved"
+    (a / "data" / "synthetic").mkdir(parents=True)
+    b.mkdir()
+    monkeypatch.chdir(b)
+    monkeypatch.delenv("THO_DATA", raising=False)
+    src = _source(a)
+    assert portable.resolve_here(src)["data"]["root"] == str(a / "data" / "synthetic")  # from the training folder
+    (b / "data" / "synthetic").mkdir(parents=True)
+    assert portable.resolve_here(src)["data"]["root"] == "data/synthetic"  # this folder has one: it wins
+    monkeypatch.setenv("THO_DATA", str(moved))
+    assert portable.resolve_here(src)["body_model"]["model_dir"] == f"{moved}/synthetic/body_models"
+    monkeypatch.delenv("THO_DATA")
+    shutil.rmtree(b / "data")
+    assert portable.resolve_here(src, ["paths.data=mine"])["data"]["root"] == "mine/synthetic"  # pinned here
+
+
+def test_check_assets_names_key_chain_and_fix(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("THO_DATA", raising=False)
+    src = _source(tmp_path / "gone")
+    recipe = portable.resolve_here(src)
+    with pytest.raises(ConfigError) as e:
+        portable.check_assets(recipe, src, what="tho test --ckpt x.ckpt")
+    msg = str(e.value)
+    assert msg.startswith("tho test --ckpt x.ckpt: data.root = data/synthetic does not exist here")
+    assert "paths.data = ${oc.env:THO_DATA,data}" in msg and "THO_DATA=DIR" in msg and "paths.data=DIR" in msg
+    assert f"trained in {tmp_path / 'gone'}" in msg
+    (tmp_path / "data" / "synthetic").mkdir(parents=True)
+    with pytest.raises(ConfigError, match="body_model.model_dir"):
+        portable.check_assets(recipe, src, what="x")
