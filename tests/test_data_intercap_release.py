@@ -156,8 +156,7 @@ def test_prepare_is_atomic_and_takes_the_users_human_masks(released, body_dir, t
 
     monkeypatch.setattr(intercap_masks, "_write", failing)
     args = ["data", "prepare", "intercap", str(root), "--body-models", str(body_dir), "--sequence", "01_03_Seg_0"]
-    with pytest.raises(KeyboardInterrupt):
-        main(args)
+    assert main(args) == 130  # interrupted: the CLI says so and exits 130 (tho/errors.py) ...
     assert not (seq_dir / "mask").exists() and not (seq_dir / intercap_masks.PARTIAL).exists()
     monkeypatch.undo()
     # the user's segmentation, StackFLOW's layout: <dir>/<sub>/<obj>/Seg_k/Frames_Cam1/mask/<f>_person.jpg
