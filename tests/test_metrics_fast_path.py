@@ -122,3 +122,20 @@ def test_scipy_fallback_gives_the_same_values(seq, monkeypatch):
     fallback = evaluate(seq)
     for k in ours:
         assert fallback[k] == pytest.approx(ours[k], rel=0, abs=1e-12), k
+
+
+def test_protocol_metrics_keeps_the_ground_truth_between_validations(seq):
+    """Validation scores through ProtocolMetrics: its protocols reach the cache too."""
+    from tho.metrics.protocol_metrics import ProtocolMetrics
+    from tho.metrics.protocols import HOISequence
+
+    metric = ProtocolMetrics("tho", num_samples=300)
+    s = HOISequence(seq["pred_h"], seq["gt_h"], seq["faces_h"], seq["pred_o"], seq["gt_o"], seq["faces_o"], name="a")
+    metric.update(s)
+    values = metric.compute()
+    metric.reset()
+    metric.update(s)
+    assert metric.gt_cache.hits == 2 and metric.compute() == values
+    uncached = ProtocolMetrics("tho", num_samples=300, gt_cache_mb=0)
+    uncached.update(s)
+    assert uncached.compute() == values

@@ -10,9 +10,11 @@ a stale hit -- least recently used first out beyond a memory budget.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import hashlib
 from collections import OrderedDict
-from typing import Hashable, Optional
+from typing import Hashable, Iterator, Optional
 
 import torch
 
@@ -74,3 +76,21 @@ class GroundTruthCache:
 
     def __setstate__(self, state: dict) -> None:
         self.__init__(state["budget_bytes"])
+
+
+_ACTIVE: contextvars.ContextVar[Optional[GroundTruthCache]] = contextvars.ContextVar("tho_gt_cache", default=None)
+
+
+@contextlib.contextmanager
+def using_gt_cache(cache: Optional[GroundTruthCache]) -> Iterator[None]:
+    """Evaluations inside the block (every protocol of :class:`~tho.metrics.ProtocolMetrics`,
+    whatever its own call chain) keep their ground truth in ``cache`` unless given one."""
+    token = _ACTIVE.set(cache)
+    try:
+        yield
+    finally:
+        _ACTIVE.reset(token)
+
+
+def active_gt_cache() -> Optional[GroundTruthCache]:
+    return _ACTIVE.get()

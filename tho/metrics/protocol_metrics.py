@@ -20,6 +20,7 @@ from torchmetrics.utilities import dim_zero_cat
 
 from .chamfer import Backend
 from .config import MetricsConfig
+from .gt_cache import GroundTruthCache, using_gt_cache
 from .plausibility import PLAUSIBILITY_KEYS, plausibility_sums
 from .protocols import HOISequence, Protocol, resolve_protocols
 from .sequence import METRIC_KEYS, SequenceErrors
@@ -62,10 +63,14 @@ class ProtocolMetrics(Metric):
         sampling: str = "independent",
         plausibility: bool = False,
         backend: Backend = "auto",
+        gt_cache_mb: float = 1024.0,
         **kwargs: Any,
     ):
         super().__init__(**kwargs)
         self.protocols = resolve_protocols(protocols)
+        # every validation scores the same ground truth: its surface samples and kd-trees are
+        # kept between evaluations (tho.metrics.gt_cache; 0 turns it off)
+        self.gt_cache = GroundTruthCache(int(gt_cache_mb * 2**20)) if gt_cache_mb > 0 else None
         if window < 1:
             raise ValueError(f"alignment window must be >= 1 frame, got {window}")
         if num_samples < 1:
@@ -97,7 +102,8 @@ class ProtocolMetrics(Metric):
         o = self.options
         for p in self.protocols:
             own = {} if not p.follows_recipe else {"num_samples": o["num_samples"], "sampling": o["sampling"]}
-            err = p.evaluate(seq, window=o["window"], seed=o["seed"], backend=o["backend"], **own)
+            with using_gt_cache(self.gt_cache):
+                err = p.evaluate(seq, window=o["window"], seed=o["seed"], backend=o["backend"], **own)
             for k in err.sums:
                 sums[f"{p.name}/{k}"], counts[f"{p.name}/{k}"] = err.sums[k], err.counts[k]
         if self.plausibility:

@@ -39,7 +39,7 @@ import torch
 from .alignment import Protocol, acceleration_segments, align_sequence, check_protocol
 from .chamfer import BACKENDS, Backend, chamfer_distance
 from .frame_chamfer import PointSet, frame_chamfers
-from .gt_cache import GroundTruthCache, digest
+from .gt_cache import GroundTruthCache, active_gt_cache, digest
 from .sampling import sample_surface, surface_uniforms
 from .vertex_errors import acceleration_error, v2v_error
 
@@ -198,7 +198,7 @@ def _chamfer_sums(
     needed = sorted({mesh for k in keys for mesh in ("ho" if k == "cd_c" else k[-1])})  # cd_c needs both
     args = (needed, meshes, streams, keys, num_samples, seed, seq_name)
     if backend == "kdtree":
-        return _kdtree_sums(*args, gt_cache)
+        return _kdtree_sums(*args, gt_cache if gt_cache is not None else active_gt_cache())
     return _pairwise_sums(*args, backend)
 
 
