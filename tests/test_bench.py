@@ -161,3 +161,42 @@ def test_vistracker_transcription_matches_tho_on_the_same_points():
     R, t, s = ev.compute_transform(src, 1.3 * src @ R_true.T + 0.5)
     np.testing.assert_allclose(R, R_true, atol=1e-12)
     assert s == pytest.approx(1.3) and t == pytest.approx(np.full(3, 0.5))
+
+
+def test_train_benchmark_on_the_tiny_world(tmp_path, capsys, tiny_world, small_matmul, monkeypatch):
+    """`tho bench train`: both modes timed, the phases add up to the steps, FLOPs counted."""
+    from conftest import tiny_overrides
+
+    from tho.bench import train
+
+    monkeypatch.setattr(train, "matmul_rate", pipeline.matmul_rate)  # the fixture's small-matrix rate
+    out = tmp_path / "train.json"
+    argv = ["train", "--config", "demo", "--steps", "2", "--precision", "fp32", "--out", str(out),
+            "--set", *tiny_overrides(tiny_world)]
+    assert cli.main_bench(argv) == 0
+    run = json.loads(out.read_text())["runs"][0]
+    assert (run["batch_size"], run["clip_len"], run["frames_per_step"]) == (2, 8, 16)
+    assert run["flops_per_step"] > 0 and set(run["modes"]) == {"data excluded", "data included"}
+    for row in run["modes"].values():
+        ph = row["phases_seconds"]
+        assert all(ph[p] > 0 for p in ("net forward", "body model", "loss", "backward", "optimizer"))
+        assert sum(ph.values()) == pytest.approx(row["seconds"], rel=0.05)
+        assert row["frames_per_s"] == pytest.approx(16 * row["steps_per_s"])
+        assert row["fraction_of_matmul"] == pytest.approx(row["flops_per_s"] / run["matmul_flops_per_s"])
+    assert run["modes"]["data excluded"]["phases_seconds"]["data"] < 1e-3  # replayed batches
+    assert "loader:" in capsys.readouterr().out
+
+
+def test_paper_size_batches_keep_the_camera():
+    """A demo batch lifted to 512 crops: K_crop maps a 3-D point to the same place in the crop."""
+    from tho.bench.train import lift_to_paper_sizes
+
+    K = torch.tensor([[[[100.0, 0, 47.5], [0, 100.0, 47.5], [0, 0, 1]]]])
+    batch = {"crops": torch.zeros(1, 1, 5, 96, 96, dtype=torch.uint8), "K_crop": K, "mask": torch.ones(1, 1)}
+    lifted = lift_to_paper_sizes(batch, 512, torch.bfloat16)
+    p = torch.tensor([0.1, -0.2, 2.0])
+    uv = lambda K: (K[0, 0] @ p)[:2] / p[2]  # noqa: E731
+    s = 512 / 96
+    assert torch.allclose(uv(lifted["K_crop"]), (uv(K) + 0.5) * s - 0.5)
+    assert lifted["crops"].shape == (1, 1, 5, 512, 512) and lifted["features"].shape == (1, 1, 1024, 32, 32)
+    assert lifted["features"].dtype == torch.bfloat16 and lifted["features"].stride(2) == 1  # channels-last

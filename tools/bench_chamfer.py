@@ -1,4 +1,5 @@
-"""Benchmark THO's exact Chamfer distance against the plain scipy cKDTree baseline.
+"""Benchmark THO's exact Chamfer distance alone against the plain scipy cKDTree baseline (`tho bench eval`
+measures the whole evaluation against VisTracker's routines and a plain cKDTree pipeline).
 
     python tools/bench_chamfer.py [--frames 300 --samples 10000 --backend auto --threads N]
 

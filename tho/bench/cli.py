@@ -1,7 +1,7 @@
 """``tho bench``'s options and the dispatch to each kind of measurement.
 
 Modes: ``speed`` (the default; :mod:`~tho.bench.pipeline`), ``eval`` (:mod:`~tho.bench.eval`),
-``streaming`` (:mod:`~tho.bench.streaming`). Options shared by several modes (``--frames``,
+``train`` (:mod:`~tho.bench.train`), ``streaming`` (:mod:`~tho.bench.streaming`). Options shared by several modes (``--frames``,
 ``--threads``, ``--repeats``, ``--out``) take each mode's own default when not given.
 """
 
@@ -11,17 +11,19 @@ import argparse
 from typing import Optional
 
 from .eval import add_eval_args
+from .train import add_train_args
 from .pipeline import PAPER_FRAMES, SKIPPABLE
 from .workload import CONFIGS
 
-MODES = ("speed", "eval", "streaming")
+MODES = ("speed", "eval", "train", "streaming")
 
 
 def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The options of ``tho bench`` (and ``tools/bench_tho.py``)."""
     parser.add_argument("mode", nargs="?", choices=MODES, default="speed",
                         help="speed: the inference pipeline's speed/memory (default); eval: the whole evaluation "
-                        "against VisTracker's routines and a plain cKDTree loop; streaming: the "
+                        "against VisTracker's routines and a plain cKDTree loop; train: training steps/s, frames/s and FLOP/s "
+                        "(tho/bench/train.py); streaming: the "
                         "streaming-lookahead accuracy study")
     parser.add_argument("--config", choices=sorted(CONFIGS), default="demo",
                         help="demo: recipes/demo.yaml's sizes; full: the paper's (DINOv3 ViT-L/16 with random "
@@ -48,6 +50,7 @@ def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="streaming: lookaheads in frames (default 0, R/8, R/4, R/2, R)")
     parser.add_argument("--sequences", type=int, default=0, help="streaming: test sequences to use (0 = all)")
     add_eval_args(parser)
+    add_train_args(parser)
     return parser
 
 
@@ -61,6 +64,10 @@ def run_bench(args: argparse.Namespace) -> int:
         from .eval import run_eval
 
         return run_eval(args)
+    if args.mode == "train":
+        from .train import run_train
+
+        return run_train(args)
     from .pipeline import run_speed
 
     return run_speed(args)
