@@ -1,5 +1,5 @@
 """The repository documents itself: no file points outside it (design notes a clone does not
-have), and every docs/ page a file names exists."""
+have), and every docs/ page a file names exists (measured results under docs/results/ aside)."""
 
 from __future__ import annotations
 
@@ -34,6 +34,8 @@ def test_every_docs_page_named_exists():
         text = p.read_text(errors="replace")
         for m in DOCS_LINK.finditer(text):
             if "'s" in text[max(0, m.start() - 16) : m.start()]:  # another project's page ("StackFLOW's docs/...")
+                continue
+            if m.group(0).startswith("docs/results/"):  # written by measurement runs, possibly still to come
                 continue
             if not (REPO / m.group(0).rstrip(".")).exists():
                 missing.add(f"{p.relative_to(REPO)} -> {m.group(0)}")
