@@ -142,6 +142,18 @@ def test_flattened_and_per_frame_fits_agree(released, tmp_path):
         reader2.fits("01_03_Seg_0")
 
 
+def test_prepare_errors_are_one_line(released, body_dir, capsys):
+    root = released[0]
+    assert main(["data", "prepare", "intercap", str(root), "--body-models", str(body_dir), "--sequence", "01_99_Seg_0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--sequence 01_99_Seg_0: no such sequence" in err[0]
+    assert main(["data", "prepare", "behave", str(root), "--body-models", str(body_dir)]) == 2
+    assert "has nothing to prepare" in capsys.readouterr().err
+    assert main(["data", "prepare", "intercap", str(root), "--body-models", str(root / "none")]) == 2
+    assert "smplx" in capsys.readouterr().err.lower()
+    assert not list(root.glob("RGBD_Images/*/*/*/*/mask"))
+
+
 def test_prepare_is_atomic_and_takes_the_users_human_masks(released, body_dir, tmp_path, monkeypatch):
     root = tmp_path / "ic"
     shutil.copytree(released[0], root)
@@ -193,6 +205,10 @@ def test_check_loads_ground_truth_and_decodes_images(prepared, body_dir, tmp_pat
     shutil.copy(root / "RGBD_Images/01/03/Seg_0/Frames_Cam1/color/00000.jpg", jpg)
     res = root / "Res/01/03/Seg_0/res_1.pkl"
     frames = pickle.loads(res.read_bytes())
+    # a NaN in one frame's fit (the fitting code's failed frames): that frame is skipped and counted
+    res.write_bytes(pickle.dumps([{**d, "transl": d["transl"] * (np.nan if i == 4 else 1)} for i, d in enumerate(frames)]))
+    report = check_dataset(root, "intercap", **overrides)
+    assert report.exit_code == 0 and "non-finite fit 1" in report.format() and report.sequences[0].usable == 8
     res.write_bytes(pickle.dumps([{**d, "betas": d["betas"][:, :8]} for d in frames]))  # only the ground truth sees it
     report = check_dataset(root, "intercap", **overrides)
     assert report.exit_code == 1 and any("'betas' has 8 values" in p for p in report.problems)

@@ -483,8 +483,12 @@ def cmd_data(args) -> int:
     if args.data_verb == "prepare":
         from .data.check import prepare_dataset
 
-        return prepare_dataset(args.root, args.dataset, body_models=args.body_models, human_masks=args.human_masks,
-                               camera=args.camera, sequences=args.sequence, force=args.force)
+        try:
+            return prepare_dataset(args.root, args.dataset, body_models=args.body_models, human_masks=args.human_masks,
+                                   camera=args.camera, sequences=args.sequence, force=args.force)
+        except ValueError as exc:  # a bad option or file, named in the message
+            print(f"tho data prepare: error: {exc}", file=sys.stderr)
+            return 2
     from .data.check_assets import check_tree
 
     report, lines = check_tree(Path(args.root), args.dataset, split=args.split, body_models=args.body_models,
