@@ -39,6 +39,9 @@ class SyntheticDataModule(BehaveDataModule):
         return super().reader()
 
     @classmethod
-    def check(cls, root: str, **options) -> DatasetReport:
+    def check(
+        cls, root: str, *, body_models: str = "", ground_truth: bool = True, images: int = 3, sequences: int = 0, **options
+    ) -> DatasetReport:
+        """As BEHAVE's check (the world's ground truth is in view 1: no body model needed)."""
         cfg = make_config(SyntheticConfig, {"root": root, **options}, "data")
-        return BehaveReader(cfg).check()
+        return BehaveReader(cfg).check(ground_truth=ground_truth, images=images, sequences=sequences)
