@@ -198,3 +198,72 @@ def test_debug_shows_the_traceback(tiny_world, tmp_path, capsys, monkeypatch):
     assert "Traceback (most recent call last)" in err and err.strip().endswith("expected a value >= 1; e.g. data.batch_size=1")
     monkeypatch.setenv("THO_DEBUG", "1")
     assert main(argv) == 2 and "Traceback" in capsys.readouterr().err
+
+
+@pytest.fixture()
+def user_video(tiny_world, tmp_path) -> dict:
+    """A user's frames folder, masks and GVHMR file made from a world test sequence."""
+    import json
+    import shutil
+
+    seq = json.loads((tiny_world / "split.json").read_text())["test"][-1]
+    frames, masks = tmp_path / "frames", tmp_path / "masks"
+    for d in (frames, masks / "human", masks / "object"):
+        d.mkdir(parents=True)
+    for i, f in enumerate(sorted(p for p in (tiny_world / "sequences" / seq).iterdir() if p.is_dir())):
+        shutil.copy(f / "k1.color.jpg", frames / f"{i:04d}.jpg")
+        shutil.copy(f / "k1.person_mask.png", masks / "human" / f"{i:04d}.png")
+        shutil.copy(f / "k1.obj_rend_mask.png", masks / "object" / f"{i:04d}.png")
+    gvhmr = tmp_path / "hmr4d_results.pt"
+    shutil.copy(tiny_world / "gvhmr" / seq / "hmr4d_results.pt", gvhmr)
+    return {"frames": frames, "masks": masks, "gvhmr": gvhmr, "object": "chairwood", "world": tiny_world}
+
+
+def predict_argv(run_dir: Path, v: dict, out: Path) -> list:
+    return ["predict", "--ckpt", run_dir / "checkpoints" / "last.ckpt", "--frames", v["frames"], "--masks", v["masks"],
+            "--object", v["object"], "--data-root", v["world"], "--gvhmr", v["gvhmr"], "--out", out, "--no-video",
+            "--workers", "0", "--quiet"]
+
+
+def test_priors_nonfinite_or_short_name_the_users_file(run_dir, user_video, tmp_path, capsys):
+    out = tmp_path / "out"
+    gvhmr = user_video["gvhmr"]
+    data = torch.load(gvhmr, weights_only=False)
+    data["smpl_params_incam"]["transl"][3, 0] = float("nan")
+    torch.save(data, gvhmr)
+    line = fails_clearly(capsys, predict_argv(run_dir, user_video, out), "transl is NaN or infinite in 1 of 16 frames",
+                         out, gvhmr)
+    assert str(gvhmr) in line
+    data["smpl_params_incam"]["transl"][3, 0] = 0.0
+    data["smpl_params_incam"]["body_pose"][5, 7] = float("inf")
+    torch.save(data, gvhmr)
+    fails_clearly(capsys, predict_argv(run_dir, user_video, out), "body_pose is NaN or infinite", out)
+    data = {k: (v[:5] if k == "K_fullimg" else v) for k, v in data.items()}
+    data["smpl_params_incam"] = {k: v[:5] for k, v in data["smpl_params_incam"].items()}
+    torch.save(data, gvhmr)
+    line = fails_clearly(capsys, predict_argv(run_dir, user_video, out), "is too short: 5 frames", out)
+    assert f"{gvhmr} is too short" in line and ".work" not in line  # the user's file, not a staging path
+
+
+def test_masks_all_empty_or_of_another_size(run_dir, user_video, tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    out = tmp_path / "out"
+    objs = sorted((user_video["masks"] / "object").iterdir())
+    keep = objs[2].read_bytes()
+    cv2.imwrite(str(objs[2]), np.full((50, 70), 255, np.uint8))
+    fails_clearly(capsys, predict_argv(run_dir, user_video, out), "is 70x50, the frames 160x120", out)
+    objs[2].write_bytes(keep)
+    for p in objs:
+        cv2.imwrite(str(p), np.zeros((120, 160), np.uint8))
+    fails_clearly(capsys, predict_argv(run_dir, user_video, out), "all 16 object masks are empty", out)
+
+
+def test_templates_truncated_or_empty(run_dir, user_video, tmp_path, capsys):
+    out = tmp_path / "out"
+    ply = next((user_video["world"] / "objects" / "chairwood").glob("*.ply"))
+    for name, data in (("truncated.ply", ply.read_bytes()[: len(ply.read_bytes()) * 2 // 5]), ("empty.ply", b"")):
+        (tmp_path / name).write_bytes(data)
+        user_video["object"] = tmp_path / name
+        fails_clearly(capsys, predict_argv(run_dir, user_video, out), "object template", out)

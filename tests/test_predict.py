@@ -167,7 +167,11 @@ def test_predict_a_user_video(world, ckpt, sequence, tmp_path):
     assert not (out / "meshes" / "000000_object.glb").exists()
 
 
-def test_a_killed_run_leaves_only_whole_files(ckpt, sequence, tmp_path, monkeypatch):
+def test_an_interrupted_run_leaves_the_earlier_result_whole_or_nothing(ckpt, sequence, tmp_path, monkeypatch):
+    """A kill while the overlay video is written: with no earlier result, no --out folder at all;
+    over an earlier result, that result, byte for byte (never a mix, never a partial set)."""
+    out = tmp_path / "out"
+    args = ("--ckpt", str(ckpt), "--sequence", sequence, "--out", str(out))
     write = VideoWriter.write
 
     def dies_after_three_frames(self, frame):
@@ -175,12 +179,35 @@ def test_a_killed_run_leaves_only_whole_files(ckpt, sequence, tmp_path, monkeypa
             raise KeyboardInterrupt("killed")
         write(self, frame)
 
-    monkeypatch.setattr(video_module.VideoWriter, "write", dies_after_three_frames)
-    out = tmp_path / "out"
-    with pytest.raises(KeyboardInterrupt):
-        predict("--ckpt", str(ckpt), "--sequence", sequence, "--out", str(out))
-    assert sorted(p.name for p in out.iterdir()) == ["predictions.json", "predictions.npz"]
-    assert len(np.load(out / "predictions.npz")["transl"]) >= 8
+    with monkeypatch.context() as m:
+        m.setattr(video_module.VideoWriter, "write", dies_after_three_frames)
+        with pytest.raises(KeyboardInterrupt):
+            predict(*args)
+    assert not out.exists() and not list(tmp_path.glob(".out*"))
+
+    assert predict(*args, "--no-video", "--meshes", "ply") == 0
+    earlier = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert any(p.parts[0] == "meshes" for p in earlier)
+    with monkeypatch.context() as m:
+        m.setattr(video_module.VideoWriter, "write", dies_after_three_frames)
+        with pytest.raises(KeyboardInterrupt):
+            predict(*args)
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == earlier
+
+    # killed between the two renames of the swap: no OUT, the old set beside it; the next run restores it first
+    out.rename(tmp_path / ".out.old")
+    with monkeypatch.context() as m:
+        m.setattr(video_module.VideoWriter, "write", dies_after_three_frames)
+        with pytest.raises(KeyboardInterrupt):
+            predict(*args)
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == earlier
+    # a complete run replaces the set whole: the earlier meshes are gone
+    assert predict(*args, "--no-video") == 0
+    assert sorted(p.name for p in out.iterdir()) == ["contact_heatmap.png", "predictions.json", "predictions.npz",
+                                                     "trajectories.png"]
+    (out / "mine.txt").write_text("a user's file")
+    assert predict(*args, "--no-video") == 2  # --out is replaced whole: a folder with other files is refused
+    assert (out / "mine.txt").read_text() == "a user's file"
 
 
 def test_bad_inputs_fail_with_a_clear_message(ckpt, sequence, tmp_path, capsys):

@@ -260,12 +260,15 @@ def cmd_fit(args) -> int:
         runmod.check_fit_target(ctx, ckpt, overwrite=args.overwrite)  # never replaces a run silently
     dm, model = _fresh(ctx.cfg, ctx.source)
     check_ranks(ctx.cfg, dm, ("val",))  # before the launcher starts the other processes
+    resume_step = None
     if ckpt is not None:
-        check_state_dict(read_checkpoint(ckpt), model, ckpt)
+        state = read_checkpoint(ckpt)
+        check_state_dict(state, model, ckpt)
+        resume_step = int(state.get("global_step", 0))  # logs/metrics.csv keeps the rows before it
     if args.overwrite and runmod.env_rank() == 0:
         runmod.clear_checkpoints(ctx.run_dir)
     runmod.commit(ctx, "fit", args.overrides)  # the run directory appears only now
-    trainer = build_trainer(ctx.cfg, ctx.run_dir)
+    trainer = build_trainer(ctx.cfg, ctx.run_dir, resume_step=resume_step)
     print(f"[tho] run directory: {ctx.run_dir}")
     trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
     return 0

@@ -18,8 +18,9 @@ DEBUG_ENV = "THO_DEBUG"
 EXIT_USER_ERROR = 2
 
 
-class UserError(Exception):
-    """Bad input, stated as: what is wrong, where, what was expected, how to fix it."""
+class UserError(ValueError):
+    """Bad input, stated as: what is wrong, where, what was expected, how to fix it (a ValueError,
+    so that code catching bad values keeps catching it)."""
 
 
 def debug_enabled() -> bool:
@@ -53,6 +54,9 @@ def one_line(exc: BaseException) -> str:
         text = f"{exc.filename}: {exc.strerror}"
     else:
         text = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+    if "Original Traceback" in text:  # re-raised from a DataLoader worker: the worker's own message
+        last = [ln for ln in text.strip().splitlines() if ln.strip()][-1]
+        text = last.split(": ", 1)[1] if ": " in last and last.split(": ", 1)[0].endswith("Error") else last
     text = " ".join(part.strip() for part in text.strip().splitlines() if part.strip())
     return text or type(exc).__name__
 

@@ -9,6 +9,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import DictConfig
 
 from . import registry
+from .checkpointing import KILL_ENV, KillSwitch, LastCheckpoint
 from .config import LoggingConfig, TrainerConfig, section
 from .progress import mode as progress_mode
 
@@ -19,13 +20,15 @@ def build_datamodule(cfg: DictConfig) -> L.LightningDataModule:
     return registry.build("datamodule", cfg.data, path="data", body_model_cfg=cfg.body_model, seed=int(cfg.get("seed", 0)))
 
 
-def build_loggers(cfg: DictConfig, run_dir: Path) -> list:
-    from lightning.pytorch.loggers import CSVLogger
+def build_loggers(cfg: DictConfig, run_dir: Path, resume_step: int | None = None) -> list:
+    """CSV (appended across resumes: ``resume_step`` = the resumed checkpoint's optimiser step,
+    None for a fresh start) and, when enabled, wandb (the same wandb run on every resume)."""
+    from .history import HistoryCSVLogger
 
     log_cfg = section(cfg, "logging", LoggingConfig)
     loggers: list = []
     if log_cfg.csv:
-        loggers.append(CSVLogger(save_dir=str(run_dir), name="logs", version=""))
+        loggers.append(HistoryCSVLogger(str(run_dir), resume_step=resume_step))
     if log_cfg.wandb.enabled:
         from .wandb_logging import make_wandb_logger
 
@@ -33,7 +36,8 @@ def build_loggers(cfg: DictConfig, run_dir: Path) -> list:
     return loggers
 
 
-def build_trainer(cfg: DictConfig, run_dir: Path, *, for_eval: bool = False, **extra) -> L.Trainer:
+def build_trainer(cfg: DictConfig, run_dir: Path, *, for_eval: bool = False, resume_step: int | None = None,
+                  **extra) -> L.Trainer:
     t = section(cfg, "trainer", TrainerConfig)
     ckpt_dir = run_dir / "checkpoints"
     callbacks = []
@@ -44,10 +48,13 @@ def build_trainer(cfg: DictConfig, run_dir: Path, *, for_eval: bool = False, **e
             ModelCheckpoint(dirpath=str(ckpt_dir), filename="best", monitor=MONITOR, mode="min", save_top_k=1,
                             save_last=False, auto_insert_metric_name=False, enable_version_counter=False)
         )
+        # never at the batch right before a validation: Lightning would resume past that validation
         callbacks.append(
-            ModelCheckpoint(dirpath=str(ckpt_dir), save_top_k=0, save_last=True, enable_version_counter=False,
-                            every_n_train_steps=t.ckpt_every_n_steps or None)
+            LastCheckpoint(dirpath=str(ckpt_dir), save_top_k=0, save_last=True, enable_version_counter=False,
+                           every_n_train_steps=t.ckpt_every_n_steps or None)
         )
+        if os.environ.get(KILL_ENV):
+            callbacks.append(KillSwitch())  # tests: a kill at a chosen phase
     if not for_eval:
         from .data.resume import ResumeDataPosition
 
@@ -81,7 +88,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path, *, for_eval: bool = False, **e
         deterministic=t.deterministic,
         enable_progress_bar=progress != "off",
         callbacks=callbacks,
-        logger=build_loggers(cfg, run_dir) if not for_eval else False,
+        logger=build_loggers(cfg, run_dir, resume_step) if not for_eval else False,
         enable_checkpointing=not for_eval,
         use_distributed_sampler=False,  # evaluation shards whole sequences itself (no padding)
     )

@@ -8,6 +8,7 @@ Offline runs are written to ``RUN_DIR/logs/wandb/`` and can be uploaded later wi
 from __future__ import annotations
 
 import os
+import secrets
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -26,6 +27,11 @@ def make_wandb_logger(cfg: DictConfig, wcfg, run_dir: Path):
     os.environ.setdefault("WANDB_SILENT", "true")
     import wandb
 
+    # one wandb run per run directory: a resume continues it instead of starting a new one
+    id_file = save_dir / "wandb_run_id.txt"
+    run_id = id_file.read_text().strip() if id_file.is_file() else secrets.token_hex(4)
+    if not id_file.is_file():
+        id_file.write_text(run_id + "\n")
     settings = wandb.Settings(mode=wcfg.mode, x_disable_stats=True, console="off", silent=True)
     logger = WandbLogger(
         project=wcfg.project,
@@ -37,6 +43,8 @@ def make_wandb_logger(cfg: DictConfig, wcfg, run_dir: Path):
         settings=settings,
         config=OmegaConf.to_container(cfg, resolve=True),
         log_model=False,
+        id=run_id,
+        resume="allow",
     )
     return logger
 

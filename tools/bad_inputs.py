@@ -182,7 +182,7 @@ def _resize_mask(world: Path, seq: str):
     import numpy as np
 
     f = next(iter(each_frame(world, seq)))
-    cv2.imwrite(str(f / "k1.obj_rend_mask.png"), np.full((60, 80), 255, np.uint8))
+    cv2.imwrite(str(f / "k1.obj_rend_mask.png"), np.full((50, 70), 255, np.uint8))  # another aspect ratio
 
 
 def _world_prior_nan(world: Path, seq: str):
@@ -333,8 +333,8 @@ CASES: list[Case] = [
          lambda c: ["fit", str(sweep_file(c, "base: [demo.yaml\nmodel: {dim: 3")), f"run.dir={c.work / 'run_new'}"]),
     Case("recipe:override without =", "recipe values", lambda c: [*c.fit(), "model.dim"]),
     # data
-    Case("data:object masks all empty (dataset)", "masks",
-         lambda c: c.fit(world=world_edit(c, lambda w: _blank_masks(w, None)))),
+    Case("data:object masks all empty (dataset)", "masks", expect="warn",
+         build=lambda c: c.fit(world=world_edit(c, lambda w: _blank_masks(w, None)))),
     Case("data:object mask of another size (dataset)", "masks",
          lambda c: c.fit(world=world_edit(c, lambda w: _resize_mask(w, json.loads((w / "split.json").read_text())["train"][0])))),
     Case("data:truncated .ply template (dataset)", "templates",
@@ -530,6 +530,7 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=180.0, help="seconds per case before it counts as a hang")
     ap.add_argument("--json", default=None, help="also write the results here")
     ap.add_argument("--keep", action="store_true", help="keep the scratch folder")
+    ap.add_argument("--jobs", type=int, default=1, help="cases at once (each is one process)")
     args = ap.parse_args()
     repo = Path(args.repo).resolve()
     scratch = Path(tempfile.mkdtemp(prefix="tho-bad-inputs-"))
@@ -537,9 +538,9 @@ def main() -> int:
     world = make_world(scratch)
     cases = [c for c in CASES if fnmatch.fnmatch(c.name, args.only)]
     base_run = make_run(repo, world, scratch, env) if cases else None
-    results = []
     print(f"{len(cases)} cases against {repo} (scratch {scratch})", file=sys.stderr)
-    for i, case in enumerate(cases):
+
+    def one(i: int, case: Case) -> dict:
         work = scratch / f"case{i:03d}"
         work.mkdir()
         run = work / "run"
@@ -552,14 +553,19 @@ def main() -> int:
         after = snapshot(watched)
         changed = [p for p in before if before[p] != after[p]]
         outcome = classify(case, rc, out, err, changed)
-        results.append({"case": case.name, "group": case.group, "owner": case.owner, "expect": case.expect,
-                        "outcome": outcome, "rc": rc, "seconds": round(secs, 1), "changed": changed,
-                        "message": last_line(err) or last_line(out),
-                        "argv": " ".join(str(a).replace(str(work), "W").replace(str(world), "WORLD").replace(str(repo), ".")
-                                         for a in argv)})
         print(f"[{i + 1}/{len(cases)}] {outcome:<9} {case.name} ({secs:.0f} s)", file=sys.stderr)
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
+        return {"case": case.name, "group": case.group, "owner": case.owner, "expect": case.expect,
+                "outcome": outcome, "rc": rc, "seconds": round(secs, 1), "changed": changed,
+                "message": last_line(err) or last_line(out),
+                "argv": " ".join(str(a).replace(str(work), "W").replace(str(world), "WORLD").replace(str(repo), ".")
+                                 for a in argv)}
+
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max(args.jobs, 1)) as pool:  # each case is its own process
+        results = list(pool.map(lambda ic: one(*ic), enumerate(cases)))
     counts: dict[str, int] = {}
     for r in results:
         counts[r["outcome"]] = counts.get(r["outcome"], 0) + 1

@@ -30,6 +30,7 @@ import torch
 
 from tho.data.body import pelvis_joints
 from tho.data.record import SequenceRecord
+from tho.errors import UserError
 from tho.geometry import np_axis_angle_to_matrix, project
 
 from .config import GVHMRConfig  # noqa: F401 -- light module (tho plugins list / tho config)
@@ -45,11 +46,11 @@ def load_result(path: Path) -> dict:
     try:
         data = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # noqa: BLE001 -- say which file is broken
-        raise ValueError(f"cannot read GVHMR result {path}: {exc}") from exc
+        raise UserError(f"cannot read GVHMR result {path}: {exc}") from exc
     params = data.get("smpl_params_incam") if isinstance(data, dict) else None
     need = ("body_pose", "betas", "global_orient", "transl")
     if not isinstance(params, dict) or any(k not in params for k in need):
-        raise ValueError(
+        raise UserError(
             f"GVHMR result {path} has no 'smpl_params_incam' with {', '.join(need)}; "
             "expected the hmr4d_results.pt that GVHMR's tools/demo/demo.py writes"
         )
@@ -58,7 +59,13 @@ def load_result(path: Path) -> dict:
     shapes = {"body_pose": (n, 63), "betas": (n, 10), "global_orient": (n, 3), "transl": (n, 3)}
     for k, shape in shapes.items():
         if out[k].shape != shape:
-            raise ValueError(f"GVHMR result {path}: smpl_params_incam.{k} has shape {out[k].shape}, expected {shape}")
+            raise UserError(f"GVHMR result {path}: smpl_params_incam.{k} has shape {out[k].shape}, expected {shape}")
+    for k in need:  # one NaN frame would spread over every frame through the temporal block
+        bad = np.flatnonzero(~np.isfinite(out[k].reshape(n, -1)).all(axis=1))
+        if len(bad):
+            raise UserError(f"GVHMR result {path}: smpl_params_incam.{k} is NaN or infinite in {len(bad)} of {n} "
+                            f"frames (first: frame {int(bad[0])}); rerun GVHMR on the video, or cut those frames "
+                            "from the video and the masks")
     if "K_fullimg" in data:
         K = np.asarray(torch.as_tensor(data["K_fullimg"]).float().numpy())
         out["K"] = np.broadcast_to(K, (n, 3, 3)) if K.shape == (3, 3) else K
@@ -70,7 +77,7 @@ class GVHMRPrior:
 
     def __init__(self, cfg: GVHMRConfig, *, body_model: torch.nn.Module):
         if not cfg.results_dir:
-            raise ValueError(
+            raise UserError(
                 "data.human_prior.results_dir is empty: set it to the folder holding <video>/hmr4d_results.pt "
                 f"(GVHMR: {DEMO_COMMAND})"
             )
@@ -95,12 +102,12 @@ class GVHMRPrior:
             )
         matrix = torch.load(path, map_location="cpu", weights_only=False)
         if not isinstance(matrix, torch.Tensor) or matrix.dim() != 2 or matrix.shape[1] != SMPLX_VERTICES:
-            raise ValueError(
+            raise UserError(
                 f"{path}: expected a sparse [V, {SMPLX_VERTICES}] matrix, got {getattr(matrix, 'shape', type(matrix))}"
             )
         target = getattr(self.body_model, "num_vertices", matrix.shape[0])
         if matrix.shape[0] != target:
-            raise ValueError(f"{path} maps to {matrix.shape[0]} vertices, the body model has {target}")
+            raise UserError(f"{path} maps to {matrix.shape[0]} vertices, the body model has {target}")
         return matrix.float().coalesce() if matrix.is_sparse else matrix.float()
 
     def _load_smplx(self) -> torch.nn.Module:
@@ -142,7 +149,7 @@ class GVHMRPrior:
         n = len(data["transl"])
         if n != record.num_source_frames:
             problem = "short" if n < record.num_source_frames else "long"
-            raise ValueError(
+            raise UserError(
                 f"GVHMR result {path} is too {problem}: {n} frames, but the video of sequence {record.video} "
                 f"(view {record.view or 'default'}) has {record.num_source_frames}; rerun GVHMR on the whole video"
             )

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from tho.body_model import gender_index
+from tho.errors import UserError
 from tho.geometry import crop_intrinsics, project
 
 from .body import pelvis_joints
@@ -135,7 +136,7 @@ class ClipDataset(torch.utils.data.Dataset):
                 f"sequence {record.name}, frame {record.frame_ids[t]}: cannot read image {record.image_paths[t]}"
             )
         if bgr.shape[:2] != (H, W):
-            raise ValueError(
+            raise UserError(
                 f"sequence {record.name}, frame {record.frame_ids[t]}: image {record.image_paths[t]} is "
                 f"{bgr.shape[1]}x{bgr.shape[0]}, the calibration says {W}x{H}"
             )
@@ -149,9 +150,10 @@ class ClipDataset(torch.utils.data.Dataset):
                 )
             if mask.shape != (H, W):
                 if mask.shape[0] * W != mask.shape[1] * H:
-                    raise ValueError(
+                    raise UserError(
                         f"sequence {record.name}, frame {record.frame_ids[t]}: {kind} mask {path} is "
-                        f"{mask.shape[1]}x{mask.shape[0]}, the image {W}x{H}"
+                        f"{mask.shape[1]}x{mask.shape[0]}, the image {W}x{H} (another aspect ratio); give masks "
+                        "of the image's size (`tho data check` lists every such file)"
                     )
                 mask = cv2.resize(mask, (W, H), interpolation=cv2.INTER_NEAREST)  # same aspect, other scale
             masks.append(mask)

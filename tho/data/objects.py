@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional
@@ -215,14 +216,36 @@ class ObjectTemplate:
         return _load_cached(str(path), mtime, tuple(sorted(kwargs.items())))
 
 
+def _ply_counts(path: str) -> tuple[int, int] | None:
+    """(vertices, faces) a PLY header declares; None for other formats or no header."""
+    if not path.lower().endswith(".ply"):
+        return None
+    with open(path, "rb") as fh:
+        head = fh.read(4096)
+    if not head.startswith(b"ply") or b"end_header" not in head:
+        return None
+    counts = dict(re.findall(rb"element (vertex|face) (\d+)", head.split(b"end_header")[0]))
+    if b"vertex" not in counts or b"face" not in counts:
+        return None
+    return int(counts[b"vertex"]), int(counts[b"face"])
+
+
 @functools.lru_cache(maxsize=64)
 def _load_cached(path: str, mtime: int, kwargs: tuple) -> ObjectTemplate:
     import trimesh
 
+    from tho.errors import UserError
+
     try:
         mesh = trimesh.load(path, process=False, force="mesh")
     except Exception as exc:  # noqa: BLE001 -- trimesh raises many types; say which file
-        raise ValueError(f"cannot read object template {path}: {exc}") from exc
+        raise UserError(f"cannot read object template {path}: {exc}; is the file complete?") from None
+    nv, nf = len(getattr(mesh, "vertices", ())), len(getattr(mesh, "faces", ()))
+    declared = _ply_counts(path)
+    if nv == 0 or nf == 0 or (declared is not None and declared != (nv, nf)):
+        said = f" (its header declares {declared[0]} vertices, {declared[1]} faces)" if declared else ""
+        raise UserError(f"object template {path}: read {nv} vertices and {nf} faces{said}: the file is truncated "
+                        "or empty; copy it again or export the mesh anew")
     return ObjectTemplate.from_mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), path=path, **dict(kwargs))
 
 

@@ -114,7 +114,7 @@ def predict(args: argparse.Namespace) -> list[Path]:
             body_model = system.body_model if on_cpu else registry.build("body_model", system.cfg.body_model).eval()
             inp = video_input(
                 system.cfg, frames=args.frames, masks=args.masks, obj=args.object, gvhmr=args.gvhmr,
-                body_model=body_model, work=staging.dir / "work", intrinsics=args.intrinsics, gender=args.gender,
+                body_model=body_model, work=staging.work, intrinsics=args.intrinsics, gender=args.gender,
                 object_scale=args.object_scale, object_up=args.object_up, data_root=args.data_root, progress=progress,
             )
         fps = float(args.fps or inp.fps or 30.0)
@@ -143,6 +143,7 @@ def predict(args: argparse.Namespace) -> list[Path]:
         if not write_contact_heatmap(staging, pred, template):
             print("[tho] no contact heatmap: the model's spatial block has no HI cross-attention", file=sys.stderr)
         write_trajectories(staging, pred)
+        staging.commit()  # the new set replaces the old one whole
     finally:
         staging.close()
     return staging.written

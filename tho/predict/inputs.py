@@ -16,6 +16,7 @@ import dataclasses
 import difflib
 import os
 import shutil
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -163,32 +164,41 @@ def video_input(
     category, root = object_category(obj, tree, data_root, object_scale, object_up)
     name = Path(frames).stem if Path(frames).is_file() else Path(frames).resolve().name
 
+    check_masks(human_masks, object_masks, video.size, masks)
     prior = _gvhmr_prior(tree, Path(gvhmr), name, work, body_model)
-    W, H = video.size
-    if intrinsics:
-        K, k_note = parse_intrinsics(intrinsics), f"given ({intrinsics})"
-    else:
-        # the prior plugin knows its file format; the core asks it through its interface only
-        camera = getattr(prior, "intrinsics", None)
-        K_gvhmr = camera(name) if callable(camera) else None
-        if K_gvhmr is not None:
-            K, k_note = K_gvhmr, "GVHMR's K_fullimg (the camera GVHMR assumed)"
+    user_file = Path(gvhmr) / GVHMR_FILE if Path(gvhmr).is_dir() else Path(gvhmr)
+    link = str(work / "gvhmr" / name / GVHMR_FILE)
+    try:  # the plugin reads the file through a link in the scratch folder: errors name the user's file
+        W, H = video.size
+        if intrinsics:
+            K, k_note = parse_intrinsics(intrinsics), f"given ({intrinsics})"
         else:
-            K, k_note = default_intrinsics(W, H), "estimated as GVHMR does (f = image diagonal, centre)"
-    record = SequenceRecord(
-        name=name,
-        category=category.name,
-        gender=gender,
-        frame_ids=video.ids,
-        image_paths=video.paths,
-        human_mask_paths=human_masks,
-        object_mask_paths=object_masks,
-        K=K,
-        image_size=video.size,
-        template_root=root,
-        source_index=np.arange(len(video)),
-        num_source_frames=len(video),
-    )
+            # the prior plugin knows its file format; the core asks it through its interface only
+            camera = getattr(prior, "intrinsics", None)
+            K_gvhmr = camera(name) if callable(camera) else None
+            if K_gvhmr is not None:
+                K, k_note = K_gvhmr, "GVHMR's K_fullimg (the camera GVHMR assumed)"
+            else:
+                K, k_note = default_intrinsics(W, H), "estimated as GVHMR does (f = image diagonal, centre)"
+        record = SequenceRecord(
+            name=name,
+            category=category.name,
+            gender=gender,
+            frame_ids=video.ids,
+            image_paths=video.paths,
+            human_mask_paths=human_masks,
+            object_mask_paths=object_masks,
+            K=K,
+            image_size=video.size,
+            template_root=root,
+            source_index=np.arange(len(video)),
+            num_source_frames=len(video),
+        )
+        check = getattr(prior, "result", None)
+        if callable(check):
+            check(record)  # readable, finite, as long as the video
+    except ValueError as exc:
+        raise InputError(str(exc).replace(link, str(user_file))) from None
     data = registry.validate("datamodule", tree["data"], "data")  # the crop and N_o of training
     dataset = ClipDataset(
         [record],
@@ -213,3 +223,26 @@ def video_input(
     )
 
 
+def check_masks(human: list[str], obj: list[str], size: tuple[int, int], where: str) -> None:
+    """Every mask decodes at the frames' size; object masks are not all empty (an error: THO crops
+    and encodes the object from them) and empty ones are reported (a warning: occlusion happens)."""
+    import cv2
+
+    W, H = size
+    empty = []
+    for kind, paths in (("human", human), ("object", obj)):
+        for p in paths:
+            m = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+            if m is None:
+                raise InputError(f"--masks {where}: cannot read the {kind} mask {p} as an image; replace the file")
+            if m.shape != (H, W):
+                raise InputError(f"--masks {where}: the {kind} mask {p} is {m.shape[1]}x{m.shape[0]}, the frames "
+                                 f"{W}x{H}; give masks of the frames' size")
+            if kind == "object" and not m.any():
+                empty.append(Path(p).name)
+    if obj and len(empty) == len(obj):
+        raise InputError(f"--masks {where}: all {len(obj)} object masks are empty; THO locates and encodes the object "
+                         "from its mask: give the object's masks (white where the object is)")
+    if empty:
+        print(f"tho predict: warning: {len(empty)} of {len(obj)} object masks are empty (e.g. {empty[0]}); "
+              "those frames rely on the temporal context", file=sys.stderr)

@@ -1,9 +1,9 @@
 """``tho predict``'s files, each written whole or not at all.
 
-Every file is first written inside ``OUT/.partial/`` and moved to its place by ``os.replace``
-(atomic on one filesystem) once complete, so a killed run leaves only finished files in ``OUT``;
-the staging folder is emptied when the next run starts and removed when a run ends. Before its
-first file, a run removes an earlier run's files from ``OUT`` (the names below): results never mix.
+The whole result set is written into a sibling folder ``.OUT.partial/`` and swapped in for
+``OUT`` by two renames once every file is complete (:class:`Staging`): an interrupted run leaves
+the earlier result whole (or, killed between the renames, no ``OUT`` and the old set beside it,
+put back by the next run), never a mix; results never mix with an earlier run's either.
 
 ``predictions.npz`` holds per-frame results (keys below, :data:`NPZ_KEYS`) and
 ``predictions.json`` describes them, with the conventions and where the inputs came from.
@@ -66,27 +66,52 @@ NPZ_KEYS: dict[str, tuple[str, str]] = {
 
 
 class Staging:
-    """Atomic outputs under ``out``: ``with staging.file("a/b.png") as tmp: write tmp``."""
+    """A result set built beside ``out`` and swapped in whole: ``with staging.file("a/b.png") as tmp``.
+
+    Files go to the sibling folder ``.<out>.partial``; :meth:`commit` renames ``out`` to
+    ``.<out>.old``, the partial folder to ``out`` and removes the old set. A run killed before the
+    commit leaves the earlier set untouched; one killed between the two renames leaves no ``out``
+    and the old set beside it, which the next run puts back before it starts. Scratch files
+    (decoded frames) live in ``.<out>.work``, never in the result.
+    """
 
     def __init__(self, out: str | os.PathLike):
         self.out = Path(out)
-        self.dir = self.out / STAGING
-        shutil.rmtree(self.dir, ignore_errors=True)  # leftovers of a killed run
+        self.dir = self.out.parent / f".{self.out.name}{STAGING}"
+        self.old = self.out.parent / f".{self.out.name}.old"
+        self.work = self.out.parent / f".{self.out.name}.work"
+        if self.old.is_dir():  # a kill between the two renames of an earlier commit
+            if self.out.exists():
+                shutil.rmtree(self.old)
+            else:
+                os.rename(self.old, self.out)
+        self._check_foreign()
+        for d in (self.dir, self.work):
+            shutil.rmtree(d, ignore_errors=True)  # leftovers of a killed run
         self.dir.mkdir(parents=True)
         self.written: list[Path] = []
+        self._files: list[str] = []
 
-    def _clear_previous(self) -> None:
-        """An earlier run's results must not mix with this run's (e.g. meshes it does not write);
-        they go when this run writes its first file, so that bad input leaves them alone."""
-        for name in OUTPUTS:
-            (self.out / name).unlink(missing_ok=True)
-        for pattern in MESH_PATTERNS:
-            for old in self.out.glob(pattern):
-                old.unlink()
+    def _check_foreign(self) -> None:
+        """``out`` is replaced whole, so it may hold only an earlier result of ``tho predict``."""
+        if not self.out.is_dir():
+            return
+        ours = set(OUTPUTS) | {"meshes"}
+        foreign = sorted(p.name for p in self.out.iterdir() if p.name not in ours)
+        meshes = self.out / "meshes"
+        if meshes.is_dir():
+            known = {m.name for pat in MESH_PATTERNS for m in self.out.glob(pat)}
+            foreign += sorted(f"meshes/{p.name}" for p in meshes.iterdir() if p.name not in known)
+        if foreign:
+            from .frames import InputError
+
+            raise InputError(f"--out {self.out} holds files that are not a `tho predict` result ({', '.join(foreign[:3])}"
+                             f"{' ...' if len(foreign) > 3 else ''}); the result set replaces the folder whole: give a "
+                             "new folder or an earlier result's")
 
     @contextlib.contextmanager
     def file(self, relpath: str) -> Iterator[Path]:
-        """A temporary path with the final name's suffix; moved to ``out/relpath`` on success."""
+        """A path inside the partial set; it becomes ``out/relpath`` when the set is committed."""
         tmp = self.dir / relpath
         tmp.parent.mkdir(parents=True, exist_ok=True)
         try:
@@ -94,20 +119,24 @@ class Staging:
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
-        if not self.written:
-            self._clear_previous()
-        final = self.out / relpath
-        final.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(tmp, final)
-        self.written.append(final)
+        self._files.append(relpath)
 
     def write_bytes(self, relpath: str, data: bytes) -> Path:
         with self.file(relpath) as tmp:
             tmp.write_bytes(data)
         return self.out / relpath
 
+    def commit(self) -> None:
+        """Swap the complete new set in for the old one (two renames on one filesystem)."""
+        if self.out.exists():
+            os.rename(self.out, self.old)
+        os.rename(self.dir, self.out)
+        shutil.rmtree(self.old, ignore_errors=True)
+        self.written = [self.out / rel for rel in self._files]
+
     def close(self) -> None:
         shutil.rmtree(self.dir, ignore_errors=True)
+        shutil.rmtree(self.work, ignore_errors=True)
 
 
 def prediction_arrays(pred: Prediction, *, vertices: bool = False) -> dict[str, np.ndarray]:

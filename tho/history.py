@@ -1,0 +1,70 @@
+"""logs/metrics.csv across resumes: the history of a run is appended to, never replaced.
+
+Lightning's CSV logger deletes an existing ``metrics.csv`` when its folder is not empty, so every
+resume used to lose the rows before it. :class:`HistoryCSVLogger` keeps them: on a resume from a
+checkpoint at optimiser step N it keeps the rows logged before step N (the rows after it were
+written by the killed process after its last checkpoint and are logged again, the same, by the
+resumed one); a fresh start in a folder that already has a history moves the old file aside to
+``metrics.<time>.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import os
+from pathlib import Path
+
+from lightning.pytorch.loggers import CSVLogger
+from lightning.pytorch.loggers.logger import rank_zero_experiment
+from lightning.pytorch.loggers.csv_logs import ExperimentWriter
+
+
+class _AppendingWriter(ExperimentWriter):
+    def __init__(self, log_dir: str, resume_step: int | None) -> None:
+        self.resume_step = resume_step  # read by _check_log_dir_exists, which the base __init__ calls
+        super().__init__(log_dir=log_dir)
+
+    def _check_log_dir_exists(self) -> None:  # replaces Lightning's "delete the old file"
+        path = Path(self.metrics_file_path)
+        if not path.is_file():
+            return
+        if self.resume_step is None:
+            stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+            os.replace(path, path.with_name(f"metrics.{stamp}.csv"))
+            return
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            keys = list(reader.fieldnames or [])
+            rows = [r for r in reader if _step(r) < self.resume_step]
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=keys)
+            writer.writeheader()
+            writer.writerows(rows)
+        os.replace(tmp, path)
+        self.metrics_keys = sorted(keys)  # new keys rewrite the header over the kept rows
+
+
+def _step(row: dict) -> int:
+    try:
+        return int(float(row.get("step") or 0))
+    except ValueError:
+        return 0
+
+
+class HistoryCSVLogger(CSVLogger):
+    """``CSVLogger(save_dir, name="logs", version="")`` that appends across resumes."""
+
+    def __init__(self, save_dir: str, *, resume_step: int | None, **kwargs) -> None:
+        super().__init__(save_dir=save_dir, name="logs", version="", **kwargs)
+        self._resume_step = resume_step
+
+    @property
+    @rank_zero_experiment
+    def experiment(self) -> _AppendingWriter:
+        if self._experiment is not None:
+            return self._experiment
+        os.makedirs(self.root_dir, exist_ok=True)
+        self._experiment = _AppendingWriter(self.log_dir, self._resume_step)
+        return self._experiment
