@@ -252,6 +252,7 @@ def cmd_fit(args) -> int:
     from . import run as runmod
     from .trainer import build_trainer
 
+    from .errors import user_error_types
     from .preflight import check_ranks, check_state_dict, read_checkpoint
 
     ctx = runmod.prepare(args.target, args.overrides, "fit", write=False)
@@ -270,7 +271,14 @@ def cmd_fit(args) -> int:
     runmod.commit(ctx, "fit", args.overrides)  # the run directory appears only now
     trainer = build_trainer(ctx.cfg, ctx.run_dir, resume_step=resume_step)
     print(f"[tho] run directory: {ctx.run_dir}")
-    trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
+    try:
+        trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
+    except user_error_types():  # bad data read lazily (a mask, a prior): leave no half-made new run
+        if not ctx.existing and runmod.env_rank() == 0 and not runmod.checkpoints_of(ctx.run_dir):
+            import shutil
+
+            shutil.rmtree(ctx.run_dir, ignore_errors=True)
+        raise
     return 0
 
 

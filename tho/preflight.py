@@ -93,7 +93,10 @@ def check_ranks(cfg: Any, dm: Any, stages: Iterable[str]) -> None:
     checked before the launcher starts the other processes."""
     from omegaconf import OmegaConf
 
+    from .recipe_checks import check_devices
+
     trainer = OmegaConf.to_container(cfg.get("trainer") or {}, resolve=True)
+    check_devices(trainer)
     world = world_size(trainer)
     if world <= 1:
         return

@@ -18,7 +18,7 @@ from .registry import ConfigError
 # `tho config` validates without importing Lightning
 PRECISIONS = ("transformer-engine", "transformer-engine-float16", "16-true", "16-mixed", "bf16-true", "bf16-mixed",
               "32-true", "64-true", "64", "32", "16", "bf16")
-ACCELERATORS = ("auto", "cpu", "gpu", "cuda", "mps", "tpu", "hpu")
+ACCELERATORS = ("auto", "cpu", "gpu", "cuda", "mps")
 
 
 def _bad(key: str, value: Any, expected: str, fix: str = "") -> ConfigError:
@@ -132,13 +132,26 @@ def check_recipe(plain: Mapping) -> None:
 
 
 def check_devices(trainer: Mapping) -> None:
-    """Before `tho fit` starts any process: the GPUs asked for exist on this machine."""
+    """Before `tho fit` starts any process: the strategy exists, the accelerator and the GPUs asked
+    for are on this machine."""
+    import torch
+
+    strategy = str(trainer.get("strategy", "auto"))
+    if strategy != "auto":
+        from lightning.pytorch.strategies import StrategyRegistry
+
+        names = StrategyRegistry.available_strategies()
+        if strategy not in names:
+            raise _bad("trainer.strategy", strategy, "auto or one of Lightning's strategies, e.g. ddp, ddp_spawn, fsdp")
     acc = str(trainer.get("accelerator", "auto"))
+    if acc in ("gpu", "cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"trainer.accelerator={acc}: no CUDA device on this machine (torch {torch.__version__}"
+                          f"{', a CPU build' if torch.version.cuda is None else ''}); set trainer.accelerator=cpu or auto")
+    if acc == "mps" and not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
+        raise ConfigError("trainer.accelerator=mps: MPS is not available here; set trainer.accelerator=cpu or auto")
     devices = trainer.get("devices", "auto")
     if not isinstance(devices, int) or isinstance(devices, bool) or devices <= 1 or acc not in ("gpu", "cuda"):
         return
-    import torch
-
     have = torch.cuda.device_count()
     if devices > have:
         raise ConfigError(f"trainer.devices={devices}: this machine has {have} CUDA device(s); set "

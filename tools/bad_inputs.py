@@ -523,6 +523,23 @@ def make_run(repo: Path, world: Path, scratch: Path, env: dict) -> Path:
     return run
 
 
+OUTCOMES = ("clear", "traceback", "silent", "partial", "hang", "wrong")
+
+
+def compare(before: dict, after: dict) -> None:
+    """The before / after table of two runs (``--json`` files), with the counts of each."""
+    old = {r["case"]: r for r in before["results"]}
+    print("\n| # | case | before | after | message after |")
+    print("|--:|---|---|---|---|")
+    for i, r in enumerate(after["results"], 1):
+        b = old.get(r["case"], {}).get("outcome", "-")
+        owner = f" ({r['owner']}'s)" if r["owner"] else ""
+        print(f"| {i} | {r['case']}{owner} | {b} | {r['outcome']} | {r['message'].replace('|', chr(92) + '|')} |")
+    for name, run in (("before", before), ("after", after)):
+        counts = run["counts"]
+        print(f"\n{name}: " + ", ".join(f"{k} {counts.get(k, 0)}" for k in OUTCOMES) + f" (of {len(run['results'])})")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repo", default=str(HERE), help="the checkout whose `tho` is tried (default: this one)")
@@ -531,6 +548,7 @@ def main() -> int:
     ap.add_argument("--json", default=None, help="also write the results here")
     ap.add_argument("--keep", action="store_true", help="keep the scratch folder")
     ap.add_argument("--jobs", type=int, default=1, help="cases at once (each is one process)")
+    ap.add_argument("--compare", default=None, metavar="BEFORE.json", help="also print a before / after table")
     args = ap.parse_args()
     repo = Path(args.repo).resolve()
     scratch = Path(tempfile.mkdtemp(prefix="tho-bad-inputs-"))
@@ -580,6 +598,8 @@ def main() -> int:
           + f" (of {len(results)})")
     if args.json:
         Path(args.json).write_text(json.dumps({"repo": str(repo), "counts": counts, "results": results}, indent=1))
+    if args.compare:
+        compare(json.loads(Path(args.compare).read_text()), {"counts": counts, "results": results})
     if not args.keep:
         shutil.rmtree(scratch, ignore_errors=True)
     return 0

@@ -16,6 +16,7 @@ Items are addressed by ``int`` (a whole sequence, for evaluation) or ``(sequence
 
 from __future__ import annotations
 
+import sys
 from collections import OrderedDict
 from typing import Any, Callable, Mapping, Optional, Union
 
@@ -55,6 +56,9 @@ def check_prior(prior: Mapping[str, np.ndarray], record: SequenceRecord) -> dict
             raise ValueError(f"human prior for {record.name}: 'vertices' has shape {verts.shape}, expected ({n}, V, 3)")
         out["vertices"] = verts
     return out
+
+
+_WARNED_EMPTY: set[str] = set()  # sequences whose all-empty object masks were reported
 
 
 class ClipDataset(torch.utils.data.Dataset):
@@ -174,10 +178,17 @@ class ClipDataset(torch.utils.data.Dataset):
 
         crops = np.empty((length, 5, size, size), dtype=np.uint8)
         boxes = np.empty((length, 3), dtype=np.float32)
+        seen_object = False
         for i, t in enumerate(frames):
             rgb, human, obj = self._read(record, t)
+            seen_object = seen_object or bool(obj.any())
             boxes[i] = crop_box(self.crop, prior["pelvis_2d"][t], human, obj, record.image_size)
             crops[i] = crop_frame(rgb, human, obj, boxes[i], size)
+        if not seen_object and record.name not in _WARNED_EMPTY:  # once per sequence and process
+            _WARNED_EMPTY.add(record.name)
+            print(f"tho: warning: sequence {record.name}: every object mask of frames {record.frame_ids[start]}.."
+                  f"{record.frame_ids[start + length - 1]} is empty (e.g. {record.object_mask_paths[start]}); the "
+                  "object is then located from the prior alone: check the masks (`tho data check`)", file=sys.stderr)
         K = np.broadcast_to(record.K, (length, 3, 3)).astype(np.float32)
 
         template = self.template(record.category, record.template_root)
