@@ -543,7 +543,7 @@ def compare(before: dict, after: dict) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repo", default=str(HERE), help="the checkout whose `tho` is tried (default: this one)")
-    ap.add_argument("--only", default="*", help="shell pattern over case names")
+    ap.add_argument("--only", default="*", help="shell patterns over case names, comma-separated")
     ap.add_argument("--timeout", type=float, default=180.0, help="seconds per case before it counts as a hang")
     ap.add_argument("--json", default=None, help="also write the results here")
     ap.add_argument("--keep", action="store_true", help="keep the scratch folder")
@@ -554,7 +554,7 @@ def main() -> int:
     scratch = Path(tempfile.mkdtemp(prefix="tho-bad-inputs-"))
     env = make_env(repo, scratch)
     world = make_world(scratch)
-    cases = [c for c in CASES if fnmatch.fnmatch(c.name, args.only)]
+    cases = [c for c in CASES if any(fnmatch.fnmatch(c.name, pat) for pat in args.only.split(","))]
     base_run = make_run(repo, world, scratch, env) if cases else None
     print(f"{len(cases)} cases against {repo} (scratch {scratch})", file=sys.stderr)
 
