@@ -354,7 +354,10 @@ def run_eval(args: argparse.Namespace) -> int:
         except ImportError:
             raise SystemExit("tho bench eval: the VisTracker baseline needs scikit-learn (pip install scikit-learn, "
                              "or pip install -e '.[dev]'); or leave it out: --pipelines ckdtree,tho first,tho cached")
-    result = bench_eval(frames, args.samples, args.repeats or 2, args.threads or 1, pipelines=pipelines)
+    import torch
+
+    threads = args.threads or torch.get_num_threads()  # 0: torch's default, as for the other modes
+    result = bench_eval(frames, args.samples, args.repeats or 2, threads, pipelines=pipelines)
     out = Path(args.out or "runs/bench/eval.json")
     write_json(out, result)
     print(format_eval(result), end="")
