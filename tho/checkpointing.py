@@ -60,6 +60,13 @@ class LastCheckpoint(ModelCheckpoint):
             return
         super().on_train_batch_end(trainer, pl_module, outputs, batch, batch_idx)
 
+    def on_validation_end(self, trainer, pl_module) -> None:
+        super().on_validation_end(trainer, pl_module)
+        # ModelCheckpoint writes last.ckpt here only if it saved at this step, which the skip above
+        # prevented: write it now, so a run's final step (an epoch end with validation) is kept
+        if not self._should_skip_saving_checkpoint(trainer):
+            self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
+
     def _save_checkpoint(self, trainer: L.Trainer, filepath: str) -> None:
         super()._save_checkpoint(trainer, filepath)
         maybe_kill("checkpoint", trainer.global_step)

@@ -15,7 +15,7 @@ trials:
   - {name: wo_tiat, recipe: ../ablations/wo_tiat.yaml}
   - name: wo_rope
     recipe: ../ablations/wo_rope.yaml
-    demo_overrides: [model.temporal.layers=2, model.temporal.heads=4, model.temporal.window=32]
+    demo_overrides: [model.temporal.layers=2, model.temporal.heads=4, model.temporal.window=16]  # = data.clip_len: no untrained APE position
   - {name: wo_glmd, recipe: ../ablations/wo_glmd.yaml}
   - {name: wo_fg, recipe: ../ablations/wo_fg.yaml}
 demo:
