@@ -325,6 +325,36 @@ def evaluate_sequence(
     except ValueError as exc:
         raise MetricInputError(f"sequence {seq_name!r}: cannot align the prediction ({exc})") from exc
 
+    return score_aligned(
+        seq_name, pred_h, gt_h, faces_h, pred_o, gt_o, faces_o, acc_segments=acceleration_segments(T, protocol, window),
+        keys=keys, num_samples=num_samples, seed=seed, sampling=sampling, backend=backend, category=category,
+        gt_cache=gt_cache,
+    )
+
+
+def score_aligned(
+    seq_name: str,
+    pred_h: torch.Tensor,
+    gt_h: torch.Tensor,
+    faces_h: torch.Tensor,
+    pred_o: torch.Tensor,
+    gt_o: torch.Tensor,
+    faces_o: torch.Tensor,
+    *,
+    acc_segments: Sequence[tuple[int, int]],
+    keys: Sequence[str],
+    num_samples: int,
+    seed: int,
+    sampling: str,
+    backend: Backend,
+    category: str = "",
+    gt_cache=None,
+) -> SequenceErrors:
+    """The metric sums of already-aligned vertices (:func:`evaluate_sequence` and every named
+    protocol score through this): Chamfer on seeded area-uniform samples, object V2V, and Acc over ``acc_segments``
+    (each segment's mean attributed to its frames; a segment shorter than 3 frames carries none).
+    """
+    T = gt_h.shape[0]
     sums: dict[str, float] = {}
     counts: dict[str, float] = {}
     if "v2v" in keys:
@@ -334,12 +364,11 @@ def evaluate_sequence(
         if key not in keys:
             continue
         sums[key], counts[key] = 0.0, 0.0
-        for start, stop in acceleration_segments(T, protocol, window):
+        for start, stop in acc_segments:
             if stop - start >= 3:
                 seg = acceleration_error(pred[start:stop], gt[start:stop]).mean()
                 sums[key] += float(seg) * CM_PER_M * (stop - start)
                 counts[key] += float(stop - start)
-
     cd_keys = [k for k in ("cd_h", "cd_o", "cd_c") if k in keys]
     if cd_keys:
         totals = _chamfer_sums(

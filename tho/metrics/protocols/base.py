@@ -21,8 +21,8 @@ from typing import ClassVar, Sequence
 import torch
 
 from ..chamfer import Backend, chamfer_distance
-from ..sequence import CM_PER_M, METRIC_KEYS, MetricInputError, SequenceErrors, _chamfer_sums, check_sequence_inputs
-from ..vertex_errors import acceleration_error, v2v_error
+from ..sequence import METRIC_KEYS, MetricInputError, SequenceErrors, check_sequence_inputs
+from ..sequence import score_aligned  # noqa: F401 -- the protocols' scoring lives beside evaluate_sequence
 
 
 @dataclass
@@ -146,53 +146,6 @@ def wanted(protocol: Protocol, keys: Sequence[str]) -> list[str]:
     if unknown:
         raise ValueError(f"unknown metric {unknown[0]!r}; metrics are {', '.join(METRIC_KEYS)}")
     return [k for k in keys if k in protocol.reported]
-
-
-def score_aligned(
-    seq_name: str,
-    pred_h: torch.Tensor,
-    gt_h: torch.Tensor,
-    faces_h: torch.Tensor,
-    pred_o: torch.Tensor,
-    gt_o: torch.Tensor,
-    faces_o: torch.Tensor,
-    *,
-    acc_segments: Sequence[tuple[int, int]],
-    keys: Sequence[str],
-    num_samples: int,
-    seed: int,
-    sampling: str,
-    backend: Backend,
-    category: str = "",
-) -> SequenceErrors:
-    """The metric sums of already-aligned vertices, as :func:`tho.metrics.evaluate_sequence` scores
-    them: Chamfer on seeded area-uniform samples, object V2V, and Acc over ``acc_segments``
-    (each segment's mean attributed to its frames; a segment shorter than 3 frames carries none).
-    """
-    T = gt_h.shape[0]
-    sums: dict[str, float] = {}
-    counts: dict[str, float] = {}
-    if "v2v" in keys:
-        sums["v2v"] = float(v2v_error(pred_o, gt_o).sum()) * CM_PER_M
-        counts["v2v"] = float(T)
-    for key, pred, gt in (("acc_h", pred_h, gt_h), ("acc_o", pred_o, gt_o)):
-        if key not in keys:
-            continue
-        sums[key], counts[key] = 0.0, 0.0
-        for start, stop in acc_segments:
-            if stop - start >= 3:
-                seg = acceleration_error(pred[start:stop], gt[start:stop]).mean()
-                sums[key] += float(seg) * CM_PER_M * (stop - start)
-                counts[key] += float(stop - start)
-    cd_keys = [k for k in ("cd_h", "cd_o", "cd_c") if k in keys]
-    if cd_keys:
-        totals = _chamfer_sums(
-            pred_h, gt_h, faces_h, pred_o, gt_o, faces_o, cd_keys, num_samples, seed, seq_name, sampling, backend
-        )
-        for k in cd_keys:
-            sums[k] = totals[k] * CM_PER_M
-            counts[k] = float(T)
-    return SequenceErrors(seq_name, category, T, sums, counts)
 
 
 def chamfer_sum(x: torch.Tensor, y: torch.Tensor, backend: Backend) -> float:
