@@ -88,15 +88,10 @@ class THOSystem(L.LightningModule):
         }
         if "gt_transl" not in batch:
             return pred, None
-        with torch.no_grad():
-            gh = self.body_model(
-                batch["gt_global_orient"],
-                batch["gt_body_pose"],
-                batch["gt_betas"],
-                batch["gt_transl"],
-                gender,
-                hand_pose=batch.get("gt_hand_pose"),
-            )
+        if "gt_verts_h" in batch:  # posed in the loader (training clips, tho.data.dataset)
+            gt_verts, gt_joints = batch["gt_verts_h"], batch["gt_joints"]
+        else:
+            gt_verts, gt_joints = self._gt_body(batch)
         gt = {
             "global_orient": batch["gt_global_orient"],
             "body_pose": batch["gt_body_pose"],
@@ -104,11 +99,24 @@ class THOSystem(L.LightningModule):
             "transl": batch["gt_transl"],
             "obj_R": batch["gt_obj_R"],
             "obj_T": batch["gt_obj_T"],
-            "verts_h": gh.vertices,
-            "joints": gh.joints,
+            "verts_h": gt_verts,
+            "joints": gt_joints,
             "verts_o": apply_rigid(obj_v, batch["gt_obj_R"], batch["gt_obj_T"]),
         }
         return pred, gt
+
+    @torch.no_grad()
+    def _gt_body(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """Ground-truth body ``vertices [B, T, V, 3]`` and ``joints [B, T, J, 3]``."""
+        gh = self.body_model(
+            batch["gt_global_orient"],
+            batch["gt_body_pose"],
+            batch["gt_betas"],
+            batch["gt_transl"],
+            batch["gender"],
+            hand_pose=batch.get("gt_hand_pose"),
+        )
+        return gh.vertices, gh.joints
 
     # ------------------------------------------------------------------ training
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:

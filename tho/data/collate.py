@@ -25,6 +25,7 @@ PER_FRAME = (
     "prior_betas",
     "prior_transl",
     "prior_vertices",
+    "prior_joints",
     "gt_global_orient",
     "gt_body_pose",
     "gt_hand_pose",
@@ -32,6 +33,8 @@ PER_FRAME = (
     "gt_transl",
     "gt_obj_R",
     "gt_obj_T",
+    "gt_verts_h",
+    "gt_joints",
 )
 PER_CLIP = ("image_size", "gender", "obj_points", "start")
 STRINGS = ("seq_name", "category")

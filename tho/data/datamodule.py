@@ -125,8 +125,9 @@ class THODataModule(L.LightningDataModule):
             return _head(_evenly(records, self.cfg.val_sequences), self.cfg.val_max_frames)
         return _head(records, self.cfg.test_max_frames)
 
-    def clip_dataset(self, records: list[SequenceRecord]) -> ClipDataset:
-        """A :class:`ClipDataset` of ``records`` with this dataset's prior, crop and categories."""
+    def clip_dataset(self, records: list[SequenceRecord], *, clip_meshes: bool = False) -> ClipDataset:
+        """A :class:`ClipDataset` of ``records`` with this dataset's prior, crop and categories
+        (``clip_meshes``: items carry their prior and ground-truth meshes, see :mod:`.dataset`)."""
         return ClipDataset(
             records,
             categories={c: self.category(c) for c in sorted({r.category for r in records})},
@@ -135,6 +136,7 @@ class THODataModule(L.LightningDataModule):
             crop=self.cfg.crop,
             object_tokens=self.cfg.object_tokens,
             features=self._features,
+            clip_meshes=clip_meshes,
         )
 
     def dataset(self, stage: Literal["train", "val", "test"]) -> ClipDataset:
@@ -142,7 +144,9 @@ class THODataModule(L.LightningDataModule):
             records = self.records("train") if stage == "train" else self._eval_records(stage)
             if not records:
                 raise ValueError(f"{type(self).__name__}: the {stage} split has no usable sequences")
-            self._datasets[stage] = self.clip_dataset(records)
+            # training clips are posed in the loader's workers; whole sequences (evaluation) are not
+            # (their meshes would cross the worker pipe at 82 KB per frame each)
+            self._datasets[stage] = self.clip_dataset(records, clip_meshes=stage == "train")
         return self._datasets[stage]
 
     # ------------------------------------------------------------------ feature cache

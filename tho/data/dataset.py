@@ -12,6 +12,12 @@ for long sequences) is kept for the ``vertex_cache`` most recently used sequence
 
 Items are addressed by ``int`` (a whole sequence, for evaluation) or ``(sequence, start, length)``
 (a training clip, as :class:`tho.data.RandomClipSampler` yields them).
+
+``clip_meshes`` (the training dataset's): each clip also carries the meshes that do not depend on
+the network -- the ground-truth body (``gt_verts_h``, ``gt_joints``) and the prior's joints (and
+vertices, ``prior_joints``, ``prior_vertices``) -- posed here by the same (fp32) body model, so
+that the loader's workers compute them beside the training step instead of inside it
+(``tho bench train``: two of a step's three SMPL-H calls).
 """
 
 from __future__ import annotations
@@ -81,6 +87,7 @@ class ClipDataset(torch.utils.data.Dataset):
         object_tokens: int = 64,
         vertex_cache: int = 4,
         features: Optional[FeatureStore] = None,
+        clip_meshes: bool = False,
     ):
         missing = sorted({r.category for r in records} - set(categories))
         if missing:
@@ -93,6 +100,7 @@ class ClipDataset(torch.utils.data.Dataset):
         self.object_tokens = object_tokens
         self.vertex_cache = vertex_cache
         self.features = features
+        self.clip_meshes = clip_meshes
         self._priors: dict[int, dict[str, np.ndarray]] = {}
         self._meshed: set[int] = set()  # sequences whose prior has a mesh
         self._vertices: OrderedDict[int, np.ndarray] = OrderedDict()
@@ -229,4 +237,21 @@ class ClipDataset(torch.utils.data.Dataset):
                 gt_obj_R=torch.from_numpy(gt.obj_R[frames]),
                 gt_obj_T=torch.from_numpy(gt.obj_T[frames]),
             )
+        if self.clip_meshes:
+            item.update(self._meshes(item, record.gt is not None))
         return item
+
+    @torch.no_grad()
+    def _meshes(self, item: dict[str, Any], with_gt: bool) -> dict[str, torch.Tensor]:
+        """``prior_joints [T, J, 3]``, ``prior_vertices [T, V, 3]`` (unless the prior gave its own
+        mesh) and, with ground truth, ``gt_verts_h [T, V, 3]``, ``gt_joints [T, J, 3]``: the body
+        model's meshes of the item's parameters, as THONet and THOSystem would pose them."""
+        g = item["gender"][None]
+        prior = self.body_model(*(item[f"prior_{k}"][None] for k in PRIOR_KEYS), g)
+        out = {"prior_joints": prior.joints[0]}
+        if "prior_vertices" not in item:
+            out["prior_vertices"] = prior.vertices[0]
+        if with_gt:
+            gt = self.body_model(*(item[f"gt_{k}"][None] for k in PRIOR_KEYS), g, hand_pose=item["gt_hand_pose"][None])
+            out.update(gt_verts_h=gt.vertices[0], gt_joints=gt.joints[0])
+        return out

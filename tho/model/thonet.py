@@ -103,7 +103,11 @@ class THONet(nn.Module):
     def prior_geometry(self, batch: Mapping[str, Any]) -> dict[str, torch.Tensor]:
         """Prior mesh ``vertices [B, T, V, 3]`` and ``joints [B, T, J, 3]`` (world) from the
         batch's prior parameters; a prior that ships its own mesh (``prior_vertices``, e.g.
-        GVHMR's SMPL-X mapped to SMPL) keeps it, with the joints from the body model."""
+        GVHMR's SMPL-X mapped to SMPL) keeps it, with the joints from the body model. A batch
+        that carries both (``prior_vertices`` and ``prior_joints``: training clips, posed in the
+        loader, :mod:`tho.data.dataset`) is used as it is."""
+        if "prior_vertices" in batch and "prior_joints" in batch:
+            return {"vertices": batch["prior_vertices"], "joints": batch["prior_joints"]}
         with torch.no_grad():
             out = self.body_model(
                 _get(batch, "prior_global_orient", "[B, T, 3, 3] prior root rotation"),
