@@ -200,3 +200,25 @@ def test_paper_size_batches_keep_the_camera():
     assert torch.allclose(uv(lifted["K_crop"]), (uv(K) + 0.5) * s - 0.5)
     assert lifted["crops"].shape == (1, 1, 5, 512, 512) and lifted["features"].shape == (1, 1, 1024, 32, 32)
     assert lifted["features"].dtype == torch.bfloat16 and lifted["features"].stride(2) == 1  # channels-last
+
+
+def test_cpu_clock_ignores_other_processes_time_slices():
+    """--clock cpu: the benchmarks time this process's CPU time, which a sleep (another process
+    running instead of this one) does not advance; it needs one thread."""
+    import time
+
+    try:
+        machine.set_clock("cpu")
+        assert machine.machine_info(torch.device("cpu"))["clock"] == "cpu time"
+        t0 = machine.clock()
+        time.sleep(0.3)
+        assert machine.clock() - t0 < 0.1
+    finally:
+        machine.set_clock("wall")
+    t0 = machine.clock()
+    time.sleep(0.3)
+    assert machine.clock() - t0 >= 0.3
+    with pytest.raises(SystemExit, match="--threads 1"):
+        cli.main_bench(["train", "--clock", "cpu", "--threads", "2"])
+    with pytest.raises(ValueError, match="clock must be"):
+        machine.set_clock("gpu")

@@ -37,6 +37,9 @@ def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--skip", default="", help=f"comma-separated stages not to run: {','.join(SKIPPABLE)} "
                         "(skipping the backbone feeds random feature maps, as a feature cache would)")
     parser.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="speed, train: time with the wall clock (default) or with this process's CPU time "
+                        "(a shared machine: other processes' time slices do not count; needs --threads 1)")
     parser.add_argument("--repeats", type=int, default=None,
                         help="timed passes per measurement; the fastest is reported (on a shared machine, the "
                         "figure of a quiet moment, as the matmul rate is; default: speed 1, eval 2)")
@@ -56,6 +59,12 @@ def add_bench_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def run_bench(args: argparse.Namespace) -> int:
     """Run ``tho bench`` from parsed :func:`add_bench_args` options."""
+    if args.clock == "cpu":
+        if args.mode not in ("speed", "train") or args.threads != 1:
+            raise SystemExit("tho bench: --clock cpu times `speed` and `train` on one thread: add --threads 1")
+        from .machine import set_clock
+
+        set_clock("cpu")
     if args.mode == "streaming":
         from .streaming import run_streaming
 

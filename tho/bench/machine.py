@@ -44,6 +44,27 @@ def autocast(device: torch.device, precision: str):
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
+CLOCKS = ("wall", "cpu")
+_clock = time.perf_counter
+
+
+def set_clock(kind: str) -> None:
+    """What the benchmarks time with (``--clock``): ``wall`` (``perf_counter``) or ``cpu``, this
+    process's CPU time (``process_time``). On a CPU shared with other work, wall time counts the
+    time slices the other processes took; CPU time does not, so a baseline and a new path measured
+    minutes apart compare fairly. ``cpu`` needs one torch thread (several would add up) and does
+    not see waits (a loader's, a GPU's)."""
+    global _clock
+    if kind not in CLOCKS:
+        raise ValueError(f"clock must be one of {CLOCKS}, got {kind!r}")
+    _clock = time.perf_counter if kind == "wall" else time.process_time
+
+
+def clock() -> float:
+    """Seconds on the clock chosen by :func:`set_clock` (wall time unless set)."""
+    return _clock()
+
+
 def matmul_rate(
     device: torch.device, dtype: torch.dtype, n: Optional[int] = None, repeats: Optional[int] = None
 ) -> float:
@@ -59,11 +80,11 @@ def matmul_rate(
     best = float("inf")
     for i in range(repeats + 1):
         sync(device)
-        t0 = time.perf_counter()
+        t0 = clock()
         torch.mm(a, b)
         sync(device)
         if i:  # the first call warms the kernels up
-            best = min(best, time.perf_counter() - t0)
+            best = min(best, clock() - t0)
     return 2.0 * n**3 / best
 
 
@@ -71,7 +92,8 @@ def machine_info(device: torch.device) -> dict[str, Any]:
     import torch
 
     info = {"device": str(device), "torch": torch.__version__, "threads": torch.get_num_threads(),
-            "cpu": platform.processor() or platform.machine()}
+            "cpu": platform.processor() or platform.machine(),
+            "clock": "cpu time" if _clock is time.process_time else "wall"}
     with contextlib.suppress(OSError):  # a shared machine's other work slows every figure down
         info["load_average_1min"] = os.getloadavg()[0]
     if device.type == "cpu":  # what the peak RSS means depends on it (see _measure_env)

@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator, Optional
 
-from .machine import PeakMemory, autocast, machine_info, matmul_rate, resolve_device, sync, write_json
+from .machine import PeakMemory, autocast, clock as now, machine_info, matmul_rate, resolve_device, sync, write_json
 from .workload import build_net, load_setup, synthetic_body_model
 
 if TYPE_CHECKING:
@@ -179,7 +179,7 @@ class FrameSource:
         dev = self.device
         for start in range(0, self.frames, self.chunk):
             stop = min(start + self.chunk, self.frames)
-            t0 = time.perf_counter()
+            t0 = now()
             crops, boxes = self._crops(start, stop)
             K = torch.from_numpy(self.K).expand(stop - start, 3, 3)
             box = torch.from_numpy(boxes)
@@ -193,7 +193,7 @@ class FrameSource:
                    for k in ("global_orient", "body_pose", "betas", "transl")},
             }
             sync(dev)
-            self.crop_seconds += time.perf_counter() - t0
+            self.crop_seconds += now() - t0
             if self.features is not None:
                 chunk["features"] = self.features[:, : stop - start]
             yield {**self.sequence, **chunk} if start == 0 else chunk
@@ -215,13 +215,13 @@ class ModuleClock:
     def _enter(self, name: str):
         def hook(module, args):
             sync(self.device)
-            self._t0[name] = time.perf_counter()
+            self._t0[name] = now()
         return hook
 
     def _leave(self, name: str):
         def hook(module, args, out):
             sync(self.device)
-            self.seconds[name] += time.perf_counter() - self._t0.pop(name)
+            self.seconds[name] += now() - self._t0.pop(name)
         return hook
 
     def close(self) -> None:
@@ -238,14 +238,14 @@ def run_stream(net: torch.nn.Module, source, *, hop: int, device: torch.device, 
     spent = 0.0
     with autocast(device, precision):
         for chunk in source:
-            t0 = time.perf_counter()
+            t0 = now()
             stream.push(chunk)
             sync(device)
-            spent += time.perf_counter() - t0
-        t0 = time.perf_counter()
+            spent += now() - t0
+        t0 = now()
         stream.flush()
         sync(device)
-    return spent + time.perf_counter() - t0
+    return spent + now() - t0
 
 
 def head_flops(net: torch.nn.Module, source, *, hop: int, device: torch.device, precision: str) -> dict:
@@ -290,9 +290,9 @@ def bench_once(config: str, recipe: Optional[str], precision: str, frames: int, 
 
     with tempfile.TemporaryDirectory(prefix="tho-bench-") as tmp:
         write_gvhmr_result(Path(tmp) / "bench" / "hmr4d_results.pt", frames, K, seed)
-        t0 = time.perf_counter()
+        t0 = now()
         prior = load_prior(Path(tmp), "bench", frames, K, setup["image_size"], body)
-        prior_s = time.perf_counter() - t0
+        prior_s = now() - t0
 
     # warm-up: kernels, allocator pools, oneDNN primitives (not timed)
     warm = FrameSource(prior, crop="crop" not in skip, features=feats, frames=min(frames, 2 * chunk), **common)
@@ -370,7 +370,7 @@ def format_table(results: list[dict[str, Any]]) -> str:
     for r in results:
         m = r["machine"]
         load = f", load {m['load_average_1min']:.1f}" if "load_average_1min" in m else ""
-        where = f"{m['device']} ({m.get('gpu', m['cpu'])}, {m['threads']} threads{load})"
+        where = f"{m['device']} ({m.get('gpu', m['cpu'])}, {m['threads']} threads{load}, {m.get('clock', 'wall')} clock)"
         passes = r.get("repeats", 1)
         best = f" | best of {passes} passes" if passes > 1 else ""
         lines.append(f"== {r['config']} | {r['precision']} | {r['frames']} frames | {where}{best}")
@@ -438,6 +438,7 @@ def _measure_in_subprocess(args: argparse.Namespace, precision: str, frames: int
         cmd = [sys.executable, "-m", "tho.bench", "speed", "--in-process", "--config", args.config,
                "--frames", str(frames), "--precision", precision, "--device", args.device, "--skip", args.skip,
                "--chunk", str(args.chunk), "--threads", str(args.threads), "--repeats", str(args.repeats),
+               "--clock", args.clock,
                "--out", str(out)]
         if args.recipe:
             cmd += ["--recipe", args.recipe]

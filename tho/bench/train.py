@@ -26,11 +26,10 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator
 
-from .machine import machine_info, matmul_rate, resolve_device, sync, write_json
+from .machine import clock as now, machine_info, matmul_rate, resolve_device, sync, write_json
 from .workload import RECIPES
 
 if TYPE_CHECKING:
@@ -134,7 +133,7 @@ class PhaseClock:
     def _enter(self, name):
         def hook(module, args):
             if self._depth[name] == 0:
-                self._t0[name] = time.perf_counter()
+                self._t0[name] = now()
             self._depth[name] += 1
         return hook
 
@@ -142,7 +141,7 @@ class PhaseClock:
         def hook(module, args, out):
             self._depth[name] -= 1
             if self._depth[name] == 0:
-                spent = time.perf_counter() - self._t0[name]
+                spent = now() - self._t0[name]
                 self.seconds[name] += spent
                 if name == "body model" and self._depth["net forward"] > 0:
                     self.inner += spent
@@ -165,18 +164,18 @@ def _step(system, optimizer, batch: dict, precision: str, i: int) -> dict[str, f
 
     device = system.device
     clock = PhaseClock(system)
-    t0 = time.perf_counter()
+    t0 = now()
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
         loss = system.training_step(batch, i)
     sync(device)
-    t1 = time.perf_counter()
+    t1 = now()
     loss.backward()
     sync(device)
-    t2 = time.perf_counter()
+    t2 = now()
     optimizer.step()
     optimizer.zero_grad(set_to_none=True)
     sync(device)
-    t3 = time.perf_counter()
+    t3 = now()
     clock.close()
     net = clock.seconds["net forward"] - clock.inner  # the network without its body-model calls
     body = clock.seconds["body model"]
@@ -227,15 +226,15 @@ def bench_train(config: str, precision: str, steps: int, overrides: list[str], *
     rates = [matmul_rate(device, dtype)]
     for mode, live in modes:
         totals = dict.fromkeys(PHASES, 0.0)
-        wall0 = time.perf_counter()
+        wall0 = now()
         for i in range(steps):
-            t0 = time.perf_counter()
+            t0 = now()
             batch = _to(next(stream), device) if live else cached[i % len(cached)]
             sync(device)
-            totals["data"] += time.perf_counter() - t0
+            totals["data"] += now() - t0
             for phase, spent in _step(system, optimizer, batch, precision, i).items():
                 totals[phase] += spent
-        wall = time.perf_counter() - wall0
+        wall = now() - wall0
         rows[mode] = {"seconds": wall, "steps_per_s": steps / wall, "frames_per_s": steps * frames / wall,
                       "phases_seconds": totals}
     rates.append(matmul_rate(device, dtype))
@@ -259,7 +258,7 @@ def format_train(results: list[dict[str, Any]]) -> str:
         load = f", load {m['load_average_1min']:.1f}" if "load_average_1min" in m else ""
         lines.append(f"== train | {r['config']} | {r['precision']} | batch {r['batch_size']} x {r['clip_len']} frames "
                      f"({r['frames_per_step']:.0f} real) | {r['steps']} steps | {m.get('gpu', m['cpu'])}, "
-                     f"{m['threads']} threads"
+                     f"{m['threads']} threads, {m.get('clock', 'wall')} clock"
                      f"{load} | {r['num_workers']} loader workers")
         lines.append(f"{'mode':<15}{'steps/s':>9}{'frames/s':>10}{'GFLOP/s':>9}{'% matmul':>9}{'(no data)':>10}   "
                      + " ".join(f"{p:>11}" for p in PHASES) + "   (seconds)")
