@@ -3,7 +3,11 @@
 # oracle prior (ground truth + temporally correlated noise) instead of GVHMR, 96-pixel crops,
 # width 128, 2 TIAT layers with window 16, 20 epochs of 16 steps (batch 4, lr 1e-3; with the
 # pelvis-frame object head and the mean-pose start 1e-3 beats 3e-4: docs/results/diagnosis.md).
-# The world is generated on first use (and cached).
+# The world is generated on first use (and cached): 64 sequences that start within reach of the
+# object, as BEHAVE recordings do (`data.world.walk_m: [0, 0]`). The generator's default, a
+# 0.6-1.0 m walk to the object, makes the first frame the hardest one, and the first-frame
+# protocol then carries its error into every later frame; 64 sequences instead of 24 halve the
+# held-out jitter the network adds (docs/results/diagnosis.md, sections 6-7).
 base: full.yaml
 
 paths:
@@ -21,7 +25,9 @@ body_model:
 data:
   name: synthetic
   root: ${paths.synthetic}
-  sequences: 24
+  sequences: 64
+  world:
+    walk_m: [0, 0]
   frames: 90
   width: 320
   height: 240

@@ -39,6 +39,7 @@ def tiny_overrides(world: Path, run_dir: Path | None = None) -> list[str]:
     ov = [
         f"paths.synthetic={world}",
         f"data.sequences={TINY_WORLD['sequences']}",
+        "data.world.walk_m=[0.6,1.0]",  # the generator's default world (tiny_world), not the demo's
         f"data.frames={TINY_WORLD['frames']}",
         f"data.width={TINY_WORLD['width']}",
         f"data.height={TINY_WORLD['height']}",

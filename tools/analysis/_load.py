@@ -22,7 +22,7 @@ def load(run: str, ckpt: str, overrides: list[str] = ()):
     model.eval()
     dm = build_datamodule(cfg)
     dm.prepare_data()
-    if cfg.data.feature_cache.enabled:
+    if (cfg.data.get("feature_cache") or {}).get("enabled", False):
         dm.attach_feature_cache(open_feature_cache(model.cfg, model.net.backbone))
     dm.setup("test")
     return cfg, model, dm

@@ -1,0 +1,98 @@
+"""Where the object's acceleration error comes from: the predicted trajectory against the
+ground truth over the held-out split, untrained and trained, for the object centre (translation)
+and the object's vertices, before and after a temporal Gaussian smoothing of the prediction.
+
+If smoothing the trained prediction by a frame or two lowers Acc_o far below the untrained
+figure while V2V hardly moves, the excess jitter is high-frequency per-frame noise (what the
+temporal block should remove), not a wrong motion.
+
+    python tools/analysis/jitter.py RUN_DIR [CKPT] [k=v ...]
+    SMOOTH_INIT=2 python tools/analysis/jitter.py RUN_DIR    # the initialiser's output smoothed
+                                                              # over time (sigma 2 frames) first
+
+SMOOTH_INIT asks how much of the jitter enters through the vertex encoder's per-frame object
+initialisation (the points the object features are sampled at, and the initial pose token):
+the initialiser's regression is smoothed over each test sequence before the rest of the network
+runs (one chunk per sequence: ``model.backbone_chunk`` is raised to cover it).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+import torch
+
+from _load import load
+
+
+def _acc(x: torch.Tensor) -> torch.Tensor:
+    return x[2:] - 2 * x[1:-1] + x[:-2]
+
+
+def _smooth(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Gaussian smoothing over time of ``x [T, ...]`` (edges renormalised)."""
+    if sigma <= 0:
+        return x
+    r = int(3 * sigma)
+    k = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=x.dtype) / sigma) ** 2)
+    T = x.shape[0]
+    flat = x.reshape(T, -1).T[:, None]  # [C, 1, T]
+    num = torch.nn.functional.conv1d(torch.nn.functional.pad(flat, (r, r)), k[None, None])
+    den = torch.nn.functional.conv1d(torch.nn.functional.pad(torch.ones(1, 1, T, dtype=x.dtype), (r, r)), k[None, None])
+    return (num / den)[:, 0].T.reshape(x.shape)
+
+
+def _smooth_the_initialiser(sigma: float) -> None:
+    """Patch the object initialiser so that its per-frame regression is smoothed over time."""
+    from tho.model import object_init as oi
+
+    def forward(self, feats, obj_mask, R_pelvis, p_pelvis):
+        out = _smooth(self.mlp(oi.masked_average_pool(feats, obj_mask)), sigma)
+        rel = torch.cat([self.identity_6d + out[:, :6], out[:, 6:]], dim=1)
+        return (*oi.human_to_world(rel[:, :6], rel[:, 6:], R_pelvis, p_pelvis), rel)
+
+    oi.ObjectInitializer.forward = forward
+
+
+def main(run: str, ckpt: str = "", *overrides: str) -> None:
+    if ckpt and "=" in ckpt:  # no checkpoint given, only overrides
+        ckpt, overrides = "", (ckpt, *overrides)
+    ckpt = ckpt or f"{run}/checkpoints/best.ckpt"
+    sigma_init = float(os.environ.get("SMOOTH_INIT", "0"))
+    if sigma_init > 0:
+        _smooth_the_initialiser(sigma_init)
+        overrides = (*overrides, "model.backbone_chunk=100000")
+    _, untrained, dm = load(run, "untrained", overrides)
+    _, trained, _ = load(run, ckpt, overrides)
+    sigmas = (0.0, 1.0, 2.0)
+    rows = {}
+    with torch.no_grad():
+        for batch in dm.test_dataloader():
+            m = batch["mask"][0]
+            tmpl = batch["obj_verts"][0][batch["obj_verts_mask"][0]] if "obj_verts" in batch else None
+            gR, gT = batch["gt_obj_R"][0][m].double(), batch["gt_obj_T"][0][m].double()
+            for name, net in (("untrained", untrained), ("trained", trained)):
+                o = net(batch)
+                R, T = o["pred_obj_R"][0][m].double(), o["pred_obj_T"][0][m].double()
+                for s in sigmas:
+                    Ts = _smooth(T, s)
+                    Rs = _smooth(R, s)  # a smoothed matrix is not a rotation; fine for a vertex read-out
+                    r = rows.setdefault((name, s), {"accT": [], "accV": [], "errT": [], "v2v": []})
+                    r["accT"].append((_acc(Ts) - _acc(gT)).norm(dim=-1).numpy())
+                    r["errT"].append((Ts - gT).norm(dim=-1).numpy())
+                    if tmpl is not None:
+                        v = tmpl.double()
+                        pv = torch.einsum("tij,vj->tvi", Rs, v) + Ts[:, None]
+                        gv = torch.einsum("tij,vj->tvi", gR, v) + gT[:, None]
+                        r["accV"].append((_acc(pv) - _acc(gv)).norm(dim=-1).mean(-1).numpy())
+                        r["v2v"].append((pv - gv).norm(dim=-1).mean(-1).numpy())
+    print(f"{'model':10s} {'sigma':>5s} {'acc_T':>7s} {'acc_V':>7s} {'err_T':>7s} {'v2v':>7s}   (cm, cm/frame^2; no alignment)")
+    for (name, s), r in rows.items():
+        f = lambda k: 100 * np.concatenate(r[k]).mean() if r[k] else float("nan")  # noqa: E731
+        print(f"{name:10s} {s:5.1f} {f('accT'):7.3f} {f('accV'):7.3f} {f('errT'):7.2f} {f('v2v'):7.2f}")
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])
