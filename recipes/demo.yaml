@@ -33,6 +33,7 @@ data:
   height: 240
   batch_size: 4
   num_workers: 1
+  pose_in_loader: true   # CPU: the loader's worker poses the SMPL-H meshes beside the step
   clip_len: 16
   object_tokens: 64
   train_clips_per_epoch: 64

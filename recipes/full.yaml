@@ -34,6 +34,7 @@ data:
   view: 1                      # Kinect k1, as VisTracker / CARI4D evaluate
   batch_size: 2                # per GPU: 8 GPUs x 2 = the paper's batch of 16
   num_workers: 8
+  pose_in_loader: false        # on GPUs the body model poses the meshes in the step (cheaper than the pipe)
   clip_len: 64                 # training clips = the mask length L
   object_tokens: 64            # N_o points on the template (farthest-point sampling)
   crop:

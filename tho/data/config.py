@@ -70,3 +70,8 @@ class DataConfig:
     val_max_frames: int = 0
     test_max_frames: int = 0
     feature_cache: FeatureCacheConfig = field(default_factory=FeatureCacheConfig)
+    # training clips carry their prior and ground-truth SMPL-H meshes, posed in the loader's
+    # workers (tho.data.dataset, "clip_meshes"): on a CPU that takes two of a step's three
+    # body-model calls off the step; on a GPU posing there is cheaper than 82 KB per frame and
+    # mesh through the worker pipe and the host-to-device copy (recipes/full.yaml: false)
+    pose_in_loader: bool = True

@@ -146,7 +146,8 @@ class THODataModule(L.LightningDataModule):
                 raise ValueError(f"{type(self).__name__}: the {stage} split has no usable sequences")
             # training clips are posed in the loader's workers; whole sequences (evaluation) are not
             # (their meshes would cross the worker pipe at 82 KB per frame each)
-            self._datasets[stage] = self.clip_dataset(records, clip_meshes=stage == "train")
+            pose = stage == "train" and self.cfg.pose_in_loader
+            self._datasets[stage] = self.clip_dataset(records, clip_meshes=pose)
         return self._datasets[stage]
 
     # ------------------------------------------------------------------ feature cache

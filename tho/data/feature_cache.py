@@ -62,6 +62,7 @@ LOADER_ONLY = (
     "val_max_frames",
     "test_max_frames",
     "feature_cache",
+    "pose_in_loader",
 )
 BUILD_HINT = "run `tho cache build RECIPE` first, or set data.feature_cache.enabled=false"
 
