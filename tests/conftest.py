@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from tho.synth.options import WorldOptions
+
 REPO = Path(__file__).resolve().parent.parent
 DEMO = REPO / "recipes" / "demo.yaml"
 TINY_WORLD = dict(sequences=6, frames=16, seed=0, width=160, height=120)
@@ -39,7 +41,7 @@ def tiny_overrides(world: Path, run_dir: Path | None = None) -> list[str]:
     ov = [
         f"paths.synthetic={world}",
         f"data.sequences={TINY_WORLD['sequences']}",
-        "data.world.walk_m=[0.6,1.0]",  # the generator's default world (tiny_world), not the demo's
+        f"data.world.walk_m={list(WorldOptions().walk_m)}",  # the generator's default world (tiny_world), not the demo's
         f"data.frames={TINY_WORLD['frames']}",
         f"data.width={TINY_WORLD['width']}",
         f"data.height={TINY_WORLD['height']}",

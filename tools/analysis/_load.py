@@ -26,3 +26,8 @@ def load(run: str, ckpt: str, overrides: list[str] = ()):
         dm.attach_feature_cache(open_feature_cache(model.cfg, model.net.backbone))
     dm.setup("test")
     return cfg, model, dm
+
+
+def acc(x):
+    """Second difference over time (the acceleration) of ``x [T, ...]``."""
+    return x[2:] - 2 * x[1:-1] + x[:-2]

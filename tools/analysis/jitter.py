@@ -24,11 +24,7 @@ import sys
 import numpy as np
 import torch
 
-from _load import load
-
-
-def _acc(x: torch.Tensor) -> torch.Tensor:
-    return x[2:] - 2 * x[1:-1] + x[:-2]
+from _load import acc as _acc, load
 
 
 def _smooth(x: torch.Tensor, sigma: float) -> torch.Tensor:
