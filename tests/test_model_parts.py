@@ -315,3 +315,32 @@ def test_heads_start_at_the_prior_and_compose_corrections():
         ObjectHead(D, HeadsConfig(object_reference="world"))
     with pytest.raises(ValueError, match="num_betas"):
         human(x, go, bp, torch.randn(2, 3, 16), transl)
+
+
+def test_initialisation_noise_moves_the_sampled_points_not_the_regression():
+    """``init_noise_m`` / ``init_noise_deg``: in training the points are sampled at (and the token
+    embeds) the initial pose with i.i.d. per-frame noise of the asked std, the loss still sees the
+    clean regression; in eval mode nothing changes."""
+    n, sigma_m, sigma_deg = 4000, 0.03, 5.0
+    torch.manual_seed(0)
+    clean = VertexEncoder(C, D, VertexEncoderConfig(init_hidden=16), stride=8)
+    torch.nn.init.normal_(clean.object_init.mlp.last.weight, std=0.1)
+    noisy = VertexEncoder(C, D, VertexEncoderConfig(init_hidden=16, init_noise_m=sigma_m, init_noise_deg=sigma_deg), stride=8)
+    noisy.load_state_dict(clean.state_dict())
+    inputs = _encoder_inputs(n=n)
+    want = clean(**inputs)
+    for a, b in zip(noisy.eval()(**inputs), want):
+        torch.testing.assert_close(a, b)
+    got = noisy.train()(**inputs)
+    torch.testing.assert_close(got.init_R, want.init_R)  # what loss.init_o supervises
+    torch.testing.assert_close(got.init_T, want.init_T)
+    assert not torch.allclose(got.object, want.object)
+    dT = got.init_rel[:, 6:] - want.init_rel[:, 6:]
+    torch.testing.assert_close(dT.std(dim=0), torch.full((3,), sigma_m), rtol=0.06, atol=0)
+    turn = rot6d_to_matrix(got.init_rel[:, :6]) @ rot6d_to_matrix(want.init_rel[:, :6]).transpose(-1, -2)
+    angle = roma.rotmat_to_rotvec(turn).norm(dim=-1)  # Maxwell: mean 2 sqrt(2 / pi) sigma
+    expected = 2 * (2 / torch.pi) ** 0.5 * torch.pi / 180 * sigma_deg
+    torch.testing.assert_close(angle.mean(), torch.tensor(expected), rtol=0.05, atol=0)
+    # the noisy 6-D stays the raw kind (column norms kept), and the noise is independent per frame
+    torch.testing.assert_close(got.init_rel[:, :3].norm(dim=-1), want.init_rel[:, :3].norm(dim=-1))
+    assert abs(torch.corrcoef(torch.stack([dT[:-1, 0], dT[1:, 0]]))[0, 1]) < 0.1

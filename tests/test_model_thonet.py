@@ -331,3 +331,27 @@ def test_xyz_columns_start_as_a_layer_of_their_own():
             assert float(W[:, C:].abs().max()) <= bound
             assert float(W[:, C:].abs().max()) > 0.8 * bound
             assert float(W[:, :C].abs().max()) <= (C + 3) ** -0.5  # the feature columns keep the default
+
+
+def test_frame_token_mask_hides_whole_frames_in_training_only():
+    """``frame_token_mask``: in training each frame's token reaches the temporal block as the
+    learnt mask token with that probability; in eval mode (and at 0, which adds no parameter)
+    the tokens pass as they are."""
+    assert make_net().mask_token is None and "mask_token" not in make_net().state_dict()
+    with pytest.raises(ConfigError, match="frame_token_mask"):
+        make_net(frame_token_mask=1.0)
+    with pytest.raises(ConfigError, match="sees no other frame"):
+        make_net(frame_token_mask=0.25, temporal={"name": "none"})
+    net = wake_up(make_net(frame_token_mask=0.5))
+    nn.init.normal_(net.mask_token)
+    seen = {}
+    net.temporal.register_forward_pre_hook(lambda m, args: seen.update(tokens=args[0].detach()))
+    batch = make_batch(B=4, T=50)
+    net.eval()(batch)
+    assert not (seen["tokens"] == net.mask_token.detach()).all(-1).any()
+    clean = seen["tokens"]
+    torch.manual_seed(0)
+    net.train()(batch)
+    hidden = (seen["tokens"] == net.mask_token.detach()).all(-1)  # [B, T]
+    assert 0.4 < hidden.float().mean() < 0.6
+    torch.testing.assert_close(seen["tokens"][~hidden], clean[~hidden])  # the others untouched

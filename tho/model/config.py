@@ -27,6 +27,11 @@ class VertexEncoderConfig:
     # initialise the first-layer columns of (x, y, z) as a 3-input layer of their own (uniform
     # +-1/sqrt(3)) instead of as 3 of C + 3 inputs (+-1/sqrt(C + 3)); see the module docstring
     balanced_xyz_init: bool = True
+    # training only: i.i.d. per-frame noise on the initial object pose before the points are
+    # sampled and the pose is embedded (translation std in metres, rotation std in degrees);
+    # the initialiser's own term (loss.init_o) still sees its clean regression (encoder docstring)
+    init_noise_m: float = 0.0
+    init_noise_deg: float = 0.0
 
 
 @dataclass
@@ -57,6 +62,9 @@ class THONetConfig:
     # the prior pelvis' position and orientation; "pelvis_position" = its position with the
     # camera's axes (what the crop shows directly; no product with the noisy root rotation)
     object_frame: Literal["pelvis", "pelvis_position"] = "pelvis"
+    # training only: each frame's token is replaced by a learnt mask token with this probability
+    # before the temporal block, which then has to recover the frame from its neighbours
+    frame_token_mask: float = 0.0
     backbone_chunk: int = 64  # frames per pass of the per-frame stage (backbone .. tokenizer)
     encoder: VertexEncoderConfig = field(default_factory=VertexEncoderConfig)
     tokenizer: TokenizerConfig = field(default_factory=TokenizerConfig)

@@ -25,6 +25,15 @@ the demo's data). ``balanced_xyz_init`` draws those columns as a layer of 3 inpu
 (``+-1/sqrt(3)``), so position and appearance enter the first layer at comparable scales. The
 function class is the paper's (one MLP on the concatenation); only its starting point changes.
 
+Initialisation noise (``init_noise_m``, ``init_noise_deg``; not in the paper, 0 by default):
+in training, the points are sampled at, and the initial-pose token embeds, the initialiser's
+pose with i.i.d. per-frame noise, while ``loss.init_o`` still supervises its clean regression.
+On held-out frames the initialiser's pose jumps from frame to frame (its acceleration is 2.5
+cm/frame^2 on the demo, against 0.05 for the ground truth; docs/results/diagnosis.md, section 7).
+Without the noise, the rest of the network learns to trust each frame's initial pose as far as
+the training frames allow, and passes those jumps on to the object. The noise teaches it that a frame's initial pose is only
+as good as its neighbours'.
+
 Precision: the feature map is used in the compute dtype (autocast's, else the MLPs'), cast once
 and shared by the object pooling and the three samplings; projections and poses stay fp32
 (:func:`tho.geometry.full_precision`). Each point MLP takes the sampled features and the
@@ -34,16 +43,18 @@ concatenation, without writing the ``[N, P, C + 3]`` concatenation.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Optional
 
+import roma
 import torch
 from torch import nn
 
-from tho.geometry import apply_rigid, project
+from tho.geometry import apply_rigid, full_precision, project
 from tho.nn import MLP, bilinear_sample
 
 from .config import VertexEncoderConfig  # noqa: F401 -- light module (tho config); re-exported
-from .object_init import ObjectInitializer
+from .object_init import ObjectInitializer, human_to_world
 
 
 class EncodedFrame(NamedTuple):
@@ -125,7 +136,10 @@ class VertexEncoder(nn.Module):
         dtype = compute_dtype(feats.device, self.joint_mlp.last.weight.dtype)
         feats = table_layout(feats, dtype)  # once, for the pooling and all samplings
         init_R, init_T, init_rel = self.object_init(feats, obj_mask, R_pelvis, p_pelvis)
-        obj_verts = apply_rigid(obj_points, init_R, init_T)  # V^O [N, N_o, 3], world
+        place_R, place_T, place_rel = init_R, init_T, init_rel
+        if self.training and (self.cfg.init_noise_m > 0 or self.cfg.init_noise_deg > 0):
+            place_R, place_T, place_rel = self._perturbed(init_rel, R_pelvis, p_pelvis)
+        obj_verts = apply_rigid(obj_points, place_R, place_T)  # V^O [N, N_o, 3], world
         groups = [(joints, self.joint_mlp), (obj_verts, self.object_mlp)]
         if self.human_mlp is not None:
             groups.insert(0, (human_verts, self.human_mlp))
@@ -137,4 +151,18 @@ class VertexEncoder(nn.Module):
             tokens.append(mlp.forward_concat(f, xyz))
         human = tokens.pop(0) if self.human_mlp is not None else None
         return EncodedFrame(human=human, joints=tokens[0], object=tokens[1], init_R=init_R, init_T=init_T,
-                            init_rel=init_rel)
+                            init_rel=place_rel)
+
+    @full_precision
+    def _perturbed(self, rel: torch.Tensor, R_pelvis: torch.Tensor, p_pelvis: torch.Tensor):
+        """``rel [N, 9]`` with i.i.d. per-frame noise -> world ``R [N, 3, 3]``, ``T [N, 3]`` and the
+        noisy ``rel``: the object turned about its centre by an axis-angle of std
+        ``init_noise_deg`` per axis and moved by ``init_noise_m`` per axis (both in the human
+        frame). The turn acts on the two 6-D columns (``Rn @ c``), so the noisy 6-D is still the
+        raw kind the initialiser outputs (Gram-Schmidt commutes with a rotation)."""
+        n = rel.shape[0]
+        omega = torch.randn(n, 3, device=rel.device, dtype=rel.dtype) * math.radians(self.cfg.init_noise_deg)
+        cols = rel[:, :6].reshape(n, 2, 3) @ roma.rotvec_to_rotmat(omega).transpose(-1, -2)  # rows: (Rn c)^T
+        T0 = rel[:, 6:] + self.cfg.init_noise_m * torch.randn(n, 3, device=rel.device, dtype=rel.dtype)
+        noisy = torch.cat([cols.reshape(n, 6), T0], dim=1)
+        return (*human_to_world(noisy[:, :6], noisy[:, 6:], R_pelvis, p_pelvis), noisy)

@@ -17,6 +17,13 @@ feature maps; the temporal block then sees the whole sequence at once (:mod:`tho
 runs sequences of any length, or a live stream, in bounded memory). A batch may carry
 precomputed feature maps (``features [B, T, C, h, w]``, a feature cache): the backbone is then
 skipped.
+
+Frame token masking (``frame_token_mask``; not in the paper, 0 by default): in training, each
+frame's token ``f^token_t`` reaches the temporal block as a learnt mask token with that
+probability, and the losses still ask for that frame's pose, so TIAT has to recover it from the
+neighbouring frames (masked frame modelling, as in temporal motion models). A network that never
+has to do this reads each frame's pose off its own token and passes that token's held-out noise
+to the output; measured on the demo in docs/results/diagnosis.md, section 8.
 """
 
 from __future__ import annotations
@@ -88,6 +95,15 @@ class THONet(nn.Module):
         self.temporal = temporal
         self.human_head = HumanHead(cfg.dim, cfg.heads)
         self.object_head = ObjectHead(cfg.dim, cfg.heads)
+        if not 0.0 <= cfg.frame_token_mask < 1.0:
+            raise ConfigError(f"model.frame_token_mask must be in [0, 1), got {cfg.frame_token_mask}")
+        if cfg.frame_token_mask > 0 and getattr(temporal, "receptive_field", 1) == 0:
+            raise ConfigError(
+                "model.frame_token_mask > 0 hides frames for the temporal block to recover from their "
+                f"neighbours, but model.temporal ({type(temporal).__name__}) sees no other frame: set it to 0"
+            )
+        # the learnt stand-in for a masked frame's token (training only; see forward)
+        self.mask_token = nn.Parameter(torch.zeros(cfg.dim)) if cfg.frame_token_mask > 0 else None
         # the token choice only needs the mesh topology: the neutral template when the model has
         # one, else its first gender (the official SMPL-H release is male / female only)
         genders = tuple(getattr(body_model, "genders", ("neutral",)))
@@ -153,7 +169,11 @@ class THONet(nn.Module):
         :meth:`encode_frames` (per frame), the temporal block, :meth:`decode` (per frame).
         """
         per_frame = self.encode_frames(batch, prior, return_attention=return_attention)
-        f_hat = self.temporal(per_frame["tokens"], per_frame["mask"])  # [B, T, D]
+        tokens = per_frame["tokens"]
+        if self.training and self.mask_token is not None:  # model.frame_token_mask
+            hide = torch.rand(tokens.shape[:2], device=tokens.device) < self.cfg.frame_token_mask
+            tokens = torch.where(hide[..., None], self.mask_token.to(tokens.dtype), tokens)
+        f_hat = self.temporal(tokens, per_frame["mask"])  # [B, T, D]
         return self.decode(f_hat, per_frame)
 
     def encode_frames(
