@@ -1,8 +1,10 @@
 # The demo: THO on the synthetic world, small enough for two CPU cores in minutes.
 # Same network and losses as full.yaml, scaled down: a stand-in ViT instead of DINOv3, the
 # oracle prior (ground truth + temporally correlated noise) instead of GVHMR, 96-pixel crops,
-# width 128, 2 TIAT layers with window 16, 20 epochs of 16 steps (batch 4, lr 1e-3; with the
+# width 128, 2 TIAT layers with window 16, 30 epochs of 16 steps (batch 4, lr 1e-3; with the
 # pelvis-frame object head and the mean-pose start 1e-3 beats 3e-4: docs/results/diagnosis.md).
+# Three deviations from full.yaml against the object's jitter (below: frame token masking,
+# initialisation noise, 5x the object's temporal loss weights; diagnosis.md, section 8).
 # The world is generated on first use (and cached): 64 sequences that start within reach of the
 # object, as BEHAVE recordings do (`data.world.walk_m: [0, 0]`). The generator's default, a
 # 0.6-1.0 m walk to the object, makes the first frame the hardest one, and the first-frame
@@ -55,6 +57,14 @@ data:
 model:
   dim: 128
   n_human_tokens: 431
+  # Two training-only regularisers against the object's held-out frame-to-frame noise (not in the
+  # paper; docs/results/diagnosis.md, section 8): a quarter of the frame tokens are hidden from
+  # TIAT, which has to recover them from their neighbours, and the points of the object are
+  # sampled at an initial pose with i.i.d. per-frame noise (3 cm, 5 degrees).
+  frame_token_mask: 0.25
+  encoder:
+    init_noise_m: 0.03
+    init_noise_deg: 5.0
   backbone:
     name: standin_vit
     patch_size: 8
@@ -78,8 +88,15 @@ optim:
   weight_decay: 1.0e-2
   warmup_steps: 20
 
+# The object's temporal terms at 5x the paper's weights (vel_o 0.5, acc_o 0.1, reg_o 0.5): on this
+# budget the paper's weights leave the trained object noisier than the untrained one (section 8).
+loss:
+  vel_o: 2.5
+  acc_o: 0.5
+  reg_o: 2.5
+
 trainer:
-  max_epochs: 20
+  max_epochs: 30
   check_val_every_n_epoch: 10
   accelerator: cpu
   devices: 1

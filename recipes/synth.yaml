@@ -9,6 +9,11 @@
 #   tho cache build recipes/synth.yaml   # once: the frozen features of every crop
 #   tho fit recipes/synth.yaml
 #   tho test runs/synth/<stamp> --ckpt best
+#
+# Pinned to what docs/results/benchmark.md measured, where demo.yaml has moved on since: the
+# generator's default world (a 0.6-1.0 m approach walk), no frame token masking, no
+# initialisation noise and the paper's object temporal weights. The demo's changes (diagnosis.md,
+# sections 6-8) have not been measured on the benchmark yet.
 base: demo.yaml
 
 run:
@@ -16,6 +21,8 @@ run:
 
 data:
   root: ${paths.data}/synthetic-bench
+  world:
+    walk_m: [0.6, 1.0]
   sequences: 64
   frames: 90
   batch_size: 2
@@ -29,6 +36,10 @@ data:
 
 model:
   dim: 128
+  frame_token_mask: 0
+  encoder:
+    init_noise_m: 0
+    init_noise_deg: 0
   backbone:
     name: standin_vit
     patch_size: 8
@@ -43,6 +54,11 @@ model:
 
 pretrain:
   steps: 600
+
+loss:
+  vel_o: 0.5
+  acc_o: 0.1
+  reg_o: 0.5
 
 optim:
   lr: 1.0e-3

@@ -169,7 +169,8 @@ ABLATIONS = {
     "w_or": ("Table 2 'w/ OR'", {"model.spatial.name": "or_only"}),
     "wo_tiat": ("Table 3 'w/o TIAT'", {
         "model.temporal.name": "none", "model.temporal.layers": _GONE, "model.temporal.heads": _GONE,
-        "model.temporal.ffn_ratio": _GONE, "model.temporal.window": _GONE}),
+        "model.temporal.ffn_ratio": _GONE, "model.temporal.window": _GONE,
+        "model.frame_token_mask": 0}),  # nothing to mask without a temporal block (0 = the paper's)
     "wo_rope": ("Table 3 'w/o RoPE' (APE + sliding window, Sec. 4.4)", {"model.temporal.name": "ape_sliding"}),
     "wo_glmd": ("Table 3 'w/o GLMD' (full frames, Sec. 4.4)", {"data.crop.mode": "full_frame"}),
     "wo_fg": ("Table 3 'w/o f^g'", {"model.use_global_token": False}),

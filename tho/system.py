@@ -120,6 +120,9 @@ class THOSystem(L.LightningModule):
 
     # ------------------------------------------------------------------ training
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        # the regularisers' draws depend on (seed, rank, step) only: a resumed run repeats them
+        key = (int(self.cfg.get("seed", 0)) * 1_000_003 + self.global_rank) * 1_000_003 + self.global_step
+        self.net.generator = torch.Generator(device=self.device).manual_seed(key % 2**63)
         out = self(batch)
         pred, gt = self.meshes(batch, out)
         if self.loss_cfg.init_o:  # the initialiser's own term (tho.losses); training only

@@ -7,3 +7,4 @@ run:
 model:
   temporal:
     name: none
+  frame_token_mask: 0   # no temporal block to recover a masked frame (the demo masks a quarter)

@@ -103,6 +103,8 @@ class VertexEncoder(nn.Module):
         if self.stride < 1:
             raise ValueError(f"model.encoder.feature_stride must be >= 1, got {self.stride}")
         self.object_init = ObjectInitializer(feat_dim, cfg.init_hidden, cfg.mlp_layers)
+        # draws of the initialisation noise (THONet.generator; None = torch's global generator)
+        self.generator: Optional[torch.Generator] = None
         self.human_mlp = MLP(feat_dim + 3, dim, dim, layers=cfg.mlp_layers) if encode_human else None
         self.joint_mlp = MLP(feat_dim + 3, dim, dim, layers=cfg.mlp_layers)
         self.object_mlp = MLP(feat_dim + 3, dim, dim, layers=cfg.mlp_layers)
@@ -161,8 +163,9 @@ class VertexEncoder(nn.Module):
         frame). The turn acts on the two 6-D columns (``Rn @ c``), so the noisy 6-D is still the
         raw kind the initialiser outputs (Gram-Schmidt commutes with a rotation)."""
         n = rel.shape[0]
-        omega = torch.randn(n, 3, device=rel.device, dtype=rel.dtype) * math.radians(self.cfg.init_noise_deg)
+        draw = dict(device=rel.device, dtype=rel.dtype, generator=self.generator)
+        omega = torch.randn(n, 3, **draw) * math.radians(self.cfg.init_noise_deg)
         cols = rel[:, :6].reshape(n, 2, 3) @ roma.rotvec_to_rotmat(omega).transpose(-1, -2)  # rows: (Rn c)^T
-        T0 = rel[:, 6:] + self.cfg.init_noise_m * torch.randn(n, 3, device=rel.device, dtype=rel.dtype)
+        T0 = rel[:, 6:] + self.cfg.init_noise_m * torch.randn(n, 3, **draw)
         noisy = torch.cat([cols.reshape(n, 6), T0], dim=1)
         return (*human_to_world(noisy[:, :6], noisy[:, 6:], R_pelvis, p_pelvis), noisy)

@@ -115,6 +115,17 @@ class THONet(nn.Module):
         # persistent: a checkpoint records which vertices its network was trained on
         self.register_buffer("human_token_indices", human_token_indices(template, cfg.n_human_tokens).cpu())
 
+    @property
+    def generator(self) -> Optional[torch.Generator]:
+        """The random draws of the training-only regularisers (frame token mask, initialisation
+        noise); None = torch's global generator. The training step sets one seeded by the run's
+        seed and the global step, so a resumed run draws what the uninterrupted one did."""
+        return self.encoder.generator
+
+    @generator.setter
+    def generator(self, g: Optional[torch.Generator]) -> None:
+        self.encoder.generator = g
+
     # ------------------------------------------------------------------ prior
     def prior_geometry(self, batch: Mapping[str, Any]) -> dict[str, torch.Tensor]:
         """Prior mesh ``vertices [B, T, V, 3]`` and ``joints [B, T, J, 3]`` (world) from the
@@ -171,7 +182,7 @@ class THONet(nn.Module):
         per_frame = self.encode_frames(batch, prior, return_attention=return_attention)
         tokens = per_frame["tokens"]
         if self.training and self.mask_token is not None:  # model.frame_token_mask
-            hide = torch.rand(tokens.shape[:2], device=tokens.device) < self.cfg.frame_token_mask
+            hide = torch.rand(tokens.shape[:2], device=tokens.device, generator=self.generator) < self.cfg.frame_token_mask
             tokens = torch.where(hide[..., None], self.mask_token.to(tokens.dtype), tokens)
         f_hat = self.temporal(tokens, per_frame["mask"])  # [B, T, D]
         return self.decode(f_hat, per_frame)
