@@ -54,10 +54,8 @@ def test_loader_meshes_leave_the_training_step_unchanged(tiny_world, one_thread)
 def test_pose_in_loader_is_the_recipes_switch(tiny_world):
     """``data.pose_in_loader``: on in the CPU demo, off in the paper's GPU recipe, and off means
     training clips without loader meshes (posed in the step, as evaluation batches are)."""
-    from tho.config import load_recipe as load
-
-    assert load(DEMO, tiny_overrides(tiny_world)).data.pose_in_loader is True
-    assert load(DEMO.parent / "full.yaml", validate=False).data.pose_in_loader is False
+    assert load_recipe(DEMO, tiny_overrides(tiny_world)).data.pose_in_loader is True
+    assert load_recipe(DEMO.parent / "full.yaml", validate=False).data.pose_in_loader is False
     cfg = load_recipe(DEMO, [*tiny_overrides(tiny_world), "data.pose_in_loader=false"])
     dm = build_datamodule(cfg)
     dm.prepare_data()

@@ -83,13 +83,18 @@ class ObjectInitializer(nn.Module):
         self.mlp = MLP(feat_dim, hidden, 9, layers=layers, zero_init_last=True)
         self.register_buffer("identity_6d", torch.tensor(IDENTITY_6D), persistent=False)
 
+    def regress(self, feats: torch.Tensor, obj_mask: torch.Tensor) -> torch.Tensor:
+        """The MLP's raw output on the pooled object feature -> ``[N, 9]`` (6-D offset from the
+        identity, translation); one frame per row."""
+        return self.mlp(masked_average_pool(feats, obj_mask))
+
     def forward(
         self, feats: torch.Tensor, obj_mask: torch.Tensor, R_pelvis: torch.Tensor, p_pelvis: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``feats [N, C, h, w]``, ``obj_mask [N, 1, S, S]`` (see :func:`masked_average_pool`),
         ``R_pelvis [N, 3, 3]``, ``p_pelvis [N, 3]`` -> ``R_init``, ``T_init`` (world) and the
         pose relative to the human, ``(6-D R0, T0) [N, 9]``."""
-        out = self.mlp(masked_average_pool(feats, obj_mask))  # [N, 9]
+        out = self.regress(feats, obj_mask)
         rel = torch.cat([self.identity_6d + out[:, :6], out[:, 6:]], dim=1)
         return (*human_to_world(rel[:, :6], rel[:, 6:], R_pelvis, p_pelvis), rel)
 

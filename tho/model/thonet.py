@@ -35,6 +35,7 @@ import torch
 from torch import nn
 
 from tho import registry
+from tho.inference.windows import receptive_field
 from tho.registry import ConfigError
 
 from .config import PLUGIN_NODES, THONetConfig, validate_model_config  # noqa: F401 -- light module (tho config); re-exported
@@ -97,7 +98,7 @@ class THONet(nn.Module):
         self.object_head = ObjectHead(cfg.dim, cfg.heads)
         if not 0.0 <= cfg.frame_token_mask < 1.0:
             raise ConfigError(f"model.frame_token_mask must be in [0, 1), got {cfg.frame_token_mask}")
-        if cfg.frame_token_mask > 0 and getattr(temporal, "receptive_field", 1) == 0:
+        if cfg.frame_token_mask > 0 and receptive_field(temporal) == 0:
             raise ConfigError(
                 "model.frame_token_mask > 0 hides frames for the temporal block to recover from their "
                 f"neighbours, but model.temporal ({type(temporal).__name__}) sees no other frame: set it to 0"

@@ -42,14 +42,10 @@ def _smooth(x: torch.Tensor, sigma: float) -> torch.Tensor:
 
 def _smooth_the_initialiser(sigma: float) -> None:
     """Patch the object initialiser so that its per-frame regression is smoothed over time."""
-    from tho.model import object_init as oi
+    from tho.model.object_init import ObjectInitializer
 
-    def forward(self, feats, obj_mask, R_pelvis, p_pelvis):
-        out = _smooth(self.mlp(oi.masked_average_pool(feats, obj_mask)), sigma)
-        rel = torch.cat([self.identity_6d + out[:, :6], out[:, 6:]], dim=1)
-        return (*oi.human_to_world(rel[:, :6], rel[:, 6:], R_pelvis, p_pelvis), rel)
-
-    oi.ObjectInitializer.forward = forward
+    regress = ObjectInitializer.regress
+    ObjectInitializer.regress = lambda self, feats, obj_mask: _smooth(regress(self, feats, obj_mask), sigma)
 
 
 def main(run: str, ckpt: str = "", *overrides: str) -> None:
