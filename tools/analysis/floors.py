@@ -7,7 +7,9 @@ Rows, each through the same metrics as ``tho test`` (the run's protocol and samp
 - ``prior + GT contact``: the model's human, the ground-truth object pose relative to the
   pelvis moved onto the predicted pelvis (the object exactly where the human's hands put it).
 
-    python tools/analysis/floors.py RUN_DIR CKPT|untrained [k=v ...]
+    python tools/analysis/floors.py RUN_DIR CKPT|untrained [--rows network,gt_object,gt_contact] [k=v ...]
+
+e.g. ``data.human_prior.depth_m=0`` for the floor of a prior without its depth error.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import torch
 
 from _load import load
 
-ROWS = ("network", "prior + GT object", "prior + GT contact")
+ROWS = {"network": "network", "gt_object": "prior + GT object", "gt_contact": "prior + GT contact"}
 COLS = ("cd_h", "cd_o", "cd_c", "v2v", "acc_h", "acc_o")
 
 
@@ -35,25 +37,32 @@ def _object_override(batch: dict, out: dict, model, row: str) -> dict:
     if row == "network":
         return out
     R, T = batch["gt_obj_R"], batch["gt_obj_T"]  # [B, T, 3, 3], [B, T, 3]
-    if row == "prior + GT contact":
+    if row == "gt_contact":
         pred, gt = model.meshes(batch, out)
         R, T = contact_pose(R, T, batch["gt_global_orient"], gt["joints"][:, :, 0],
                             out["pred_global_orient"], pred["joints"][:, :, 0])
     return {**out, "pred_obj_R": R, "pred_obj_T": T}
 
 
-def main(run: str, ckpt: str, *overrides: str) -> None:
+def main(run: str, ckpt: str, *args: str) -> None:
     from tho.system import primary
 
+    rows, overrides = list(ROWS), list(args)
+    if "--rows" in overrides:
+        i = overrides.index("--rows")
+        rows = overrides[i + 1].split(",")
+        del overrides[i : i + 2]
+        if unknown := set(rows) - set(ROWS):
+            raise SystemExit(f"--rows: unknown {sorted(unknown)}; choose from {list(ROWS)}")
     _, model, dm = load(run, ckpt, overrides)
     forward = model.forward
     table = {}
-    for row in ROWS:
+    for row in rows:
         model.forward = lambda batch, row=row: _object_override(batch, forward(batch), model, row)
         with torch.no_grad():
             for i, batch in enumerate(dm.test_dataloader()):
                 model.test_step(batch, i)
-        table[row] = primary(model.test_metrics.compute(), model.test_metrics)
+        table[ROWS[row]] = primary(model.test_metrics.compute(), model.test_metrics)
         model.test_metrics.reset()
     print("| | " + " | ".join(COLS) + " |\n|---" + "|--:" * len(COLS) + "|")
     for row, v in table.items():
