@@ -10,21 +10,16 @@
 #   tho fit recipes/synth.yaml
 #   tho test runs/synth/<stamp> --ckpt best
 #
-# Pinned to what docs/results/benchmark.md measured, where demo.yaml has moved on since: the
-# generator's default world (a 0.6-1.0 m approach walk), no frame token masking, no
-# initialisation noise and the paper's object temporal weights. The demo's changes (diagnosis.md,
-# sections 6-8) have not been measured on the benchmark yet.
+# The world and the three regularisers are the demo's (demo.yaml): 64 sequences that start within
+# reach of the object, as BEHAVE recordings do; frame token masking, initialisation noise and 5x the
+# object's temporal loss weights (docs/results/diagnosis.md, sections 6-8). The demo's world is
+# shared (same data.root): the benchmark and the demo read the same bytes.
 base: demo.yaml
 
 run:
   name: synth
 
 data:
-  root: ${paths.data}/synthetic-bench
-  world:
-    walk_m: [0.6, 1.0]
-  sequences: 64
-  frames: 90
   batch_size: 2
   num_workers: 0               # one core: loading runs in the training process
   clip_len: 32                 # > model.temporal.window: the local mask acts in training
@@ -36,10 +31,6 @@ data:
 
 model:
   dim: 128
-  frame_token_mask: 0
-  encoder:
-    init_noise_m: 0
-    init_noise_deg: 0
   backbone:
     name: standin_vit
     patch_size: 8
@@ -47,7 +38,7 @@ model:
     depth: 4
     heads: 4
     frozen: true
-    checkpoint: ${paths.data}/checkpoints/standin_synth.pt
+    checkpoint: ${paths.data}/checkpoints/standin_synth_near.pt   # pretrained on this (the demo's) world
   temporal:
     layers: 4
     window: 16
@@ -55,18 +46,13 @@ model:
 pretrain:
   steps: 600
 
-loss:
-  vel_o: 0.5
-  acc_o: 0.1
-  reg_o: 0.5
-
 optim:
   lr: 1.0e-3
   lr_min: 1.0e-5
   warmup_steps: 50
 
 trainer:
-  max_epochs: 18               # 576 steps: 20 minutes on one core of the 2-core CPU machine
+  max_epochs: 18               # 576 steps: 13.4 CPU-minutes on one core (docs/results/benchmark.md)
   check_val_every_n_epoch: 9
   log_every_n_steps: 10
   ckpt_every_n_steps: 200
