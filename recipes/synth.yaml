@@ -23,32 +23,24 @@ data:
   batch_size: 2
   num_workers: 0               # one core: loading runs in the training process
   clip_len: 32                 # > model.temporal.window: the local mask acts in training
-  train_clips_per_epoch: 64
   val_sequences: 3
   val_max_frames: 90
   feature_cache:
     enabled: true
 
 model:
-  dim: 128
-  backbone:
-    name: standin_vit
-    patch_size: 8
+  backbone:                    # the demo's stand-in, wider and deeper, frozen and pretrained
     width: 128
     depth: 4
-    heads: 4
     frozen: true
     checkpoint: ${paths.data}/checkpoints/standin_synth_near.pt   # pretrained on this (the demo's) world
   temporal:
-    layers: 4
-    window: 16
+    layers: 4                  # window: the demo's 16
 
 pretrain:
   steps: 600
 
 optim:
-  lr: 1.0e-3
-  lr_min: 1.0e-5
   warmup_steps: 50
 
 trainer:

@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import sys
 
+import roma
 import torch
 
 from _load import load
+from tho.geometry import apply_rigid
 
 ROWS = {"network": "network", "gt_object": "prior + GT object", "gt_contact": "prior + GT contact"}
 COLS = ("cd_h", "cd_o", "cd_c", "v2v", "acc_h", "acc_o")
@@ -29,19 +31,19 @@ def contact_pose(R: torch.Tensor, T: torch.Tensor, root_gt: torch.Tensor, pelvis
     """The object pose ``R [..., 3, 3], T [..., 3]`` moved from the ground-truth pelvis frame
     (``root_gt [..., 3, 3]``, ``pelvis_gt [..., 3]``) onto the predicted one, so that its pose
     relative to the pelvis is kept."""
-    rel = root_pred @ root_gt.transpose(-1, -2)
-    return rel @ R, (rel @ (T - pelvis_gt)[..., None])[..., 0] + pelvis_pred
+    moved = roma.Rigid(root_pred, pelvis_pred).compose(roma.Rigid(root_gt, pelvis_gt).inverse()).compose(roma.Rigid(R, T))
+    return moved.linear, moved.translation
 
 
-def _object_override(batch: dict, out: dict, model, row: str) -> dict:
+def _with_object(batch: dict, pred: dict, gt: dict, row: str) -> dict:
+    """``pred`` with its object replaced as ``row`` says (the human is left as it is)."""
     if row == "network":
-        return out
-    R, T = batch["gt_obj_R"], batch["gt_obj_T"]  # [B, T, 3, 3], [B, T, 3]
+        return pred
+    R, T = gt["obj_R"], gt["obj_T"]  # [B, T, 3, 3], [B, T, 3]
     if row == "gt_contact":
-        pred, gt = model.meshes(batch, out)
-        R, T = contact_pose(R, T, batch["gt_global_orient"], gt["joints"][:, :, 0],
-                            out["pred_global_orient"], pred["joints"][:, :, 0])
-    return {**out, "pred_obj_R": R, "pred_obj_T": T}
+        R, T = contact_pose(R, T, gt["global_orient"], gt["joints"][:, :, 0],
+                            pred["global_orient"], pred["joints"][:, :, 0])
+    return {**pred, "obj_R": R, "obj_T": T, "verts_o": apply_rigid(batch["obj_verts"][:, None], R, T)}
 
 
 def main(run: str, ckpt: str, *args: str) -> None:
@@ -55,10 +57,14 @@ def main(run: str, ckpt: str, *args: str) -> None:
         if unknown := set(rows) - set(ROWS):
             raise SystemExit(f"--rows: unknown {sorted(unknown)}; choose from {list(ROWS)}")
     _, model, dm = load(run, ckpt, overrides)
-    forward = model.forward
+    meshes = model.meshes  # the rows act where the meshes are made: the bodies are posed once
     table = {}
     for row in rows:
-        model.forward = lambda batch, row=row: _object_override(batch, forward(batch), model, row)
+        def with_object(batch, out, row=row):
+            pred, gt = meshes(batch, out)
+            return _with_object(batch, pred, gt, row), gt
+
+        model.meshes = with_object
         with torch.no_grad():
             for i, batch in enumerate(dm.test_dataloader()):
                 model.test_step(batch, i)
