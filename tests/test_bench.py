@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -96,6 +97,20 @@ def test_machine_measurements():
     block = np.ones(64 * 2**20 // 8)  # 64 MiB, touched
     assert memory.peak()["bytes"] >= before + 60 * 2**20
     del block
+
+
+def test_matmul_hardware_names_the_bf16_path():
+    # the bf16 matmul rate differs ~1000x between these, so every table header names the path
+    assert machine.matmul_hardware({"avx2", "amx_bf16", "avx512_bf16"}, "AVX512") == "AVX512, AMX bf16"
+    assert machine.matmul_hardware({"avx2", "avx512f", "avx512_bf16"}, "AVX512") == "AVX512, AVX-512 BF16"
+    assert machine.matmul_hardware({"avx2", "fma"}, "AVX2") == "AVX2, bf16 emulated"
+    m = {"cpu": "Some CPU", "matmul_hardware": "AVX2, bf16 emulated"}
+    assert machine.describe(m) == "Some CPU (AVX2, bf16 emulated)"
+    assert machine.describe({"cpu": "x86_64"}) == "x86_64"
+    assert machine.describe({"cpu": "x", "gpu": "NVIDIA H100"}) == "NVIDIA H100"
+    if Path("/proc/cpuinfo").exists():
+        assert machine.machine_info(torch.device("cpu"))["matmul_hardware"].startswith(
+            torch.backends.cpu.get_cpu_capability())
 
 
 def test_gvhmr_result_round_trip(tmp_path):

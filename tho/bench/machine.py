@@ -88,6 +88,20 @@ def matmul_rate(
     return 2.0 * n**3 / best
 
 
+def matmul_hardware(flags: set[str], capability: str) -> str:
+    """What a CPU's bf16 matmuls run on, from its ``/proc/cpuinfo`` flags and torch's vector
+    capability: the bf16 rate, and so the head's fraction of it, differs by an order of magnitude
+    between AMX tiles, AVX-512 BF16 dot products and emulation (measured here: about 1,200, 200
+    and 1.3 GFLOP/s on one core), so a fraction means little without it."""
+    if "amx_bf16" in flags:
+        bf16 = "AMX bf16"
+    elif "avx512_bf16" in flags:
+        bf16 = "AVX-512 BF16"
+    else:
+        bf16 = "bf16 emulated"
+    return f"{capability}, {bf16}"
+
+
 def machine_info(device: torch.device) -> dict[str, Any]:
     import torch
 
@@ -99,12 +113,23 @@ def machine_info(device: torch.device) -> dict[str, Any]:
     if device.type == "cpu":  # what the peak RSS means depends on it (see _measure_env)
         info["malloc_mmap_threshold"] = os.environ.get("MALLOC_MMAP_THRESHOLD_")
     with contextlib.suppress(OSError):  # no /proc (macOS, Windows): keep platform's name
-        names = re.findall(r"model name\s*:\s*(.+)", Path("/proc/cpuinfo").read_text())
+        cpuinfo = Path("/proc/cpuinfo").read_text()
+        names = re.findall(r"model name\s*:\s*(.+)", cpuinfo)
         if names:
             info["cpu"] = names[0].strip()
+        flags = re.search(r"^flags\s*:\s*(.+)$", cpuinfo, re.MULTILINE)
+        if flags:
+            info["matmul_hardware"] = matmul_hardware(set(flags.group(1).split()), torch.backends.cpu.get_cpu_capability())
     if device.type == "cuda":
         info["gpu"] = torch.cuda.get_device_name(device)
     return info
+
+
+def describe(m: dict[str, Any]) -> str:
+    """``AMD EPYC (AVX512, AVX-512 BF16)``, or the GPU's name: the table headers' machine."""
+    if "gpu" in m:
+        return m["gpu"]
+    return f"{m['cpu']} ({m['matmul_hardware']})" if "matmul_hardware" in m else m["cpu"]
 
 
 class PeakMemory:

@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator, Optional
 
-from .machine import PeakMemory, autocast, clock as now, machine_info, matmul_rate, resolve_device, sync, write_json
+from .machine import PeakMemory, autocast, clock as now, describe, machine_info, matmul_rate, resolve_device, sync, write_json
 from .workload import build_net, load_setup, synthetic_body_model
 
 if TYPE_CHECKING:
@@ -370,7 +370,7 @@ def format_table(results: list[dict[str, Any]]) -> str:
     for r in results:
         m = r["machine"]
         load = f", load {m['load_average_1min']:.1f}" if "load_average_1min" in m else ""
-        where = f"{m['device']} ({m.get('gpu', m['cpu'])}, {m['threads']} threads{load}, {m.get('clock', 'wall')} clock)"
+        where = f"{m['device']} ({describe(m)}, {m['threads']} threads{load}, {m.get('clock', 'wall')} clock)"
         passes = r.get("repeats", 1)
         best = f" | best of {passes} passes" if passes > 1 else ""
         lines.append(f"== {r['config']} | {r['precision']} | {r['frames']} frames | {where}{best}")

@@ -29,7 +29,7 @@ import itertools
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator
 
-from .machine import clock as now, machine_info, matmul_rate, resolve_device, sync, write_json
+from .machine import clock as now, describe, machine_info, matmul_rate, resolve_device, sync, write_json
 from .workload import RECIPES
 
 if TYPE_CHECKING:
@@ -257,7 +257,7 @@ def format_train(results: list[dict[str, Any]]) -> str:
         m = r["machine"]
         load = f", load {m['load_average_1min']:.1f}" if "load_average_1min" in m else ""
         lines.append(f"== train | {r['config']} | {r['precision']} | batch {r['batch_size']} x {r['clip_len']} frames "
-                     f"({r['frames_per_step']:.0f} real) | {r['steps']} steps | {m.get('gpu', m['cpu'])}, "
+                     f"({r['frames_per_step']:.0f} real) | {r['steps']} steps | {describe(m)}, "
                      f"{m['threads']} threads, {m.get('clock', 'wall')} clock"
                      f"{load} | {r['num_workers']} loader workers")
         lines.append(f"{'mode':<15}{'steps/s':>9}{'frames/s':>10}{'GFLOP/s':>9}{'% matmul':>9}{'(no data)':>10}   "
