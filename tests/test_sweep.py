@@ -157,7 +157,8 @@ def test_claims_file_says_which_claims_hold_with_the_numbers(tmp_path):
                   "  - {better: a, worse: b, metric: cd_o}\n"   # far apart: holds
                   "  - {better: a, worse: b, metric: cd_h}\n"   # within 2 std: does not hold
                   "  - {better: b, worse: a, metric: cd_o}\n"   # wrong direction
-                  "  - {better: a, worse: c, metric: cd_o}\n",  # c has a single run: no std
+                  "  - {better: a, worse: c, metric: cd_o}\n"   # c has a single run: no std
+                  "  - {better: b, worse: a, metric: cd_h}\n",  # wrong direction, within 2 std
                   trials=("a", "b", "c"))
     out = tmp_path / "out"
     for s, d in zip([1, 2, 3], [-1.0, 0.0, 1.0]):  # std 1 on both rows
@@ -170,9 +171,11 @@ def test_claims_file_says_which_claims_hold_with_the_numbers(tmp_path):
     assert lines[0] == ("- a better than b on CD_o: **holds** — 10.00 ± 1.00 (n=3) vs 13.00 ± 1.00 (n=3): "
                         "Δ = 3.000 > 2σ = 2.828")
     assert lines[1].startswith("- a better than b on CD_h: **does not hold**") and "Δ = 2.000 ≤ 2σ = 2.828" in lines[1]
-    assert "**does not hold**" in lines[2] and "b is not lower" in lines[2]
+    # the opposite by more than 2 std is evidence against the claim; within 2 std it is not
+    assert "**contradicted**" in lines[2] and "b is not lower (Δ = -3.000, beyond 2σ = 2.828)" in lines[2]
     assert "**does not hold**" in lines[3] and "(n=1)" in lines[3] and "needs ≥ 2 seeds" in lines[3]
-    assert "(1 of 4 hold)" in (out / "ablation_claims.md").read_text()
+    assert "**does not hold**" in lines[4] and "b is not lower (Δ = -2.000, within 2σ = 2.828)" in lines[4]
+    assert "(1 of 5 hold, 1 contradicted)" in (out / "ablation_claims.md").read_text()
     assert sw.separated(sw.Stat(0.0, 1.0, 3), sw.Stat(2.9, 1.0, 3)) and not sw.separated(
         sw.Stat(0.0, 1.0, 3), sw.Stat(2.8, 1.0, 3))
     with pytest.raises(ConfigError, match=r"claims\[0\].worse: 'z' is no row"):

@@ -34,7 +34,8 @@ for a single seed) and the number of seeds n go to ``ablation_table.md`` / ``.cs
 chart ``ablation_table.png`` (error bars: std); every run's own values go to
 ``ablation_trials.csv``. A table row that names no trial is warned about. A claim "A better than
 B on m" holds when ``mean_A < mean_B`` (every metric is an error: lower is better) and
-``|mean_A - mean_B| > 2 * sqrt(std_A**2 + std_B**2)``; it cannot hold with fewer than 2 seeds.
+``|mean_A - mean_B| > 2 * sqrt(std_A**2 + std_B**2)``; it is *contradicted* when B is lower by as
+much (the data say the opposite, rather than nothing); it cannot hold with fewer than 2 seeds.
 The verdicts go to ``ablation_claims.md``.
 """
 
@@ -415,10 +416,13 @@ def check_claim(better: dict[str, Stat] | None, worse: dict[str, Stat] | None, m
     diff = b.mean - a.mean
     ok = a.mean < b.mean and separated(a, b)
     if a.mean >= b.mean:
-        why = f"{a_name} is not lower (Δ = {diff:.3f})"
+        # the opposite beyond 2 std is evidence against the claim, not a missing effect
+        verdict = "contradicted" if separated(a, b) else "does not hold"
+        why = f"{a_name} is not lower (Δ = {diff:.3f}{', beyond' if separated(a, b) else ', within'} 2σ = {two_sigma:.3f})"
     else:
+        verdict = "holds" if ok else "does not hold"
         why = f"Δ = {diff:.3f} {'>' if ok else '≤'} 2σ = {two_sigma:.3f}"
-    return ok, f"{head}: **{'holds' if ok else 'does not hold'}** — {nums}: {why}"
+    return ok, f"{head}: **{verdict}** — {nums}: {why}"
 
 
 def _fmt(s: Stat) -> str:
@@ -497,9 +501,11 @@ def collect(path: Path, out: Path, *, seeds: list[int] | None = None, sweep: Swe
     if sweep.claims:
         verdicts = [check_claim(agg.get(c["better"]), agg.get(c["worse"]), c["metric"], (c["better"], c["worse"]))
                     for c in sweep.claims]
-        claims = (f"### Claims ({sum(ok for ok, _ in verdicts)} of {len(verdicts)} hold)\n\n"
+        against = sum("**contradicted**" in line for _, line in verdicts)
+        claims = (f"### Claims ({sum(ok for ok, _ in verdicts)} of {len(verdicts)} hold, {against} contradicted)\n\n"
                   "A claim \"A better than B on m\" holds when mean_A < mean_B (lower is better for every metric) "
                   "and |mean_A − mean_B| > 2·sqrt(std_A² + std_B²), std = sample std (ddof=1) over the seeds; "
+                  "it is contradicted when mean_B < mean_A by as much; "
                   "it cannot hold with fewer than 2 seeds per row.\n\n"
                   + "".join(f"- {line}\n" for _, line in verdicts))
         atomic_write_text(out / "ablation_claims.md", claims)
