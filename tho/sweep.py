@@ -400,29 +400,30 @@ def separated(a: Stat, b: Stat) -> bool:
 
 
 def check_claim(better: dict[str, Stat] | None, worse: dict[str, Stat] | None, metric: str,
-                names: tuple[str, str] = ("A", "B")) -> tuple[bool, str]:
+                names: tuple[str, str] = ("A", "B")) -> tuple[str, str]:
     """Whether row ``better`` beats row ``worse`` on ``metric`` (lower is better) by more than two
-    standard deviations (see `separated`); and the line saying so, with the numbers."""
+    standard deviations (see `separated`): the verdict (``holds``, ``does not hold``, or
+    ``contradicted`` when ``worse`` is the lower one by as much: evidence against the claim, not a
+    missing effect) and the line saying so, with the numbers."""
     a_name, b_name = names
     head = f"{a_name} better than {b_name} on {METRIC_LABELS.get(metric, metric)}"
     missing = [n for n, r in ((a_name, better), (b_name, worse)) if not r or metric not in r]
     if missing:
-        return False, f"{head}: **does not hold** — no results for {', '.join(missing)}"
+        return "does not hold", f"{head}: **does not hold** — no results for {', '.join(missing)}"
     a, b = better[metric], worse[metric]
     nums = f"{_fmt(a)} (n={a.n}) vs {_fmt(b)} (n={b.n})"
     if a.std is None or b.std is None:
-        return False, f"{head}: **does not hold** — {nums}: needs ≥ 2 seeds per row for a std"
+        return "does not hold", f"{head}: **does not hold** — {nums}: needs ≥ 2 seeds per row for a std"
     two_sigma = 2 * math.hypot(a.std, b.std)
     diff = b.mean - a.mean
-    ok = a.mean < b.mean and separated(a, b)
+    apart = separated(a, b)
     if a.mean >= b.mean:
-        # the opposite beyond 2 std is evidence against the claim, not a missing effect
-        verdict = "contradicted" if separated(a, b) else "does not hold"
-        why = f"{a_name} is not lower (Δ = {diff:.3f}{', beyond' if separated(a, b) else ', within'} 2σ = {two_sigma:.3f})"
+        verdict = "contradicted" if apart else "does not hold"
+        why = f"{a_name} is not lower (Δ = {diff:.3f}, {'beyond' if apart else 'within'} 2σ = {two_sigma:.3f})"
     else:
-        verdict = "holds" if ok else "does not hold"
-        why = f"Δ = {diff:.3f} {'>' if ok else '≤'} 2σ = {two_sigma:.3f}"
-    return ok, f"{head}: **{verdict}** — {nums}: {why}"
+        verdict = "holds" if apart else "does not hold"
+        why = f"Δ = {diff:.3f} {'>' if apart else '≤'} 2σ = {two_sigma:.3f}"
+    return verdict, f"{head}: **{verdict}** — {nums}: {why}"
 
 
 def _fmt(s: Stat) -> str:
@@ -501,8 +502,8 @@ def collect(path: Path, out: Path, *, seeds: list[int] | None = None, sweep: Swe
     if sweep.claims:
         verdicts = [check_claim(agg.get(c["better"]), agg.get(c["worse"]), c["metric"], (c["better"], c["worse"]))
                     for c in sweep.claims]
-        against = sum("**contradicted**" in line for _, line in verdicts)
-        claims = (f"### Claims ({sum(ok for ok, _ in verdicts)} of {len(verdicts)} hold, {against} contradicted)\n\n"
+        count = {v: sum(verdict == v for verdict, _ in verdicts) for v in ("holds", "contradicted")}
+        claims = (f"### Claims ({count['holds']} of {len(verdicts)} hold, {count['contradicted']} contradicted)\n\n"
                   "A claim \"A better than B on m\" holds when mean_A < mean_B (lower is better for every metric) "
                   "and |mean_A − mean_B| > 2·sqrt(std_A² + std_B²), std = sample std (ddof=1) over the seeds; "
                   "it is contradicted when mean_B < mean_A by as much; "

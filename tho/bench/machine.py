@@ -90,7 +90,7 @@ def matmul_rate(
 
 def matmul_hardware(flags: set[str], capability: str) -> str:
     """What a CPU's bf16 matmuls run on, from its ``/proc/cpuinfo`` flags and torch's vector
-    capability: the bf16 rate, and so the head's fraction of it, differs by an order of magnitude
+    capability: the bf16 rate, and so the head's fraction of it, differs by orders of magnitude
     between AMX tiles, AVX-512 BF16 dot products and emulation (measured here: about 1,200, 200
     and 1.3 GFLOP/s on one core), so a fraction means little without it."""
     if "amx_bf16" in flags:
