@@ -21,8 +21,9 @@ $(VENV)/.installed: pyproject.toml setup.py
 
 demo: install
 	$(BIN)/tho fit recipes/demo.yaml run.dir=$(DEMO_DIR)
-	$(BIN)/tho test $(DEMO_DIR) --ckpt untrained   # the baseline: the network fit started from
-	$(BIN)/tho test $(DEMO_DIR) --ckpt best
+	# the baseline (the network fit started from), then the trained network: one process, so the
+	# test split and its ground truth's surface samples and kd-trees are prepared once
+	$(BIN)/tho test $(DEMO_DIR) --ckpt untrained --ckpt best
 
 test: install
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile

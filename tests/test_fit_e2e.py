@@ -86,3 +86,23 @@ def test_untrained_baseline_is_the_prior_whatever_the_seed(tiny_world, tmp_path)
         res.append(json.loads((out / "results.json").read_text()))
     assert res[0]["summary"] == pytest.approx(res[1]["summary"], rel=1e-5)
     assert res[0]["meta"]["ckpt"] == "untrained"
+
+
+def test_several_checkpoints_in_one_test_share_the_ground_truth(fitted, tmp_path):
+    run, _ = fitted
+    alone = {}
+    for ckpt in ("untrained", "best"):
+        run_tho("test", str(run), "--ckpt", ckpt, "--out", str(tmp_path / ckpt))
+        alone[ckpt] = json.loads((tmp_path / ckpt / "results.json").read_text())["summary"]
+    r = run_tho("test", str(run), "--ckpt", "untrained", "--ckpt", "best")
+    both = {c: json.loads((run / sub / "results.json").read_text()) for c, sub in
+            (("untrained", "test_untrained"), ("best", "test"))}
+    for ckpt in alone:  # the very numbers of two separate processes
+        assert both[ckpt]["summary"] == alone[ckpt] and both[ckpt]["meta"]["ckpt"] == ckpt
+    assert alone["untrained"] != alone["best"]
+    # the second checkpoint was scored against the first one's samples and trees: 2 sequences x 2 meshes
+    assert "meshes came from --ckpt untrained" in r.stdout and "of 4 of 4 meshes" in r.stdout
+    for bad, why in ((["--ckpt", "best", "--ckpt", "last"], "`untrained` and one other"),
+                     (["--ckpt", "untrained", "--ckpt", "best", "--out", str(tmp_path / "x")], "--out takes one")):
+        r = run_tho("test", str(run), *bad, check=False)
+        assert r.returncode == 2 and why in r.stderr, r.stderr

@@ -92,9 +92,14 @@ def test_ground_truth_cache_budget_and_copies():
     sets = [PointSet.build(np.random.default_rng(i).normal(size=(100, 3))) for i in range(3)]
     size = sum(p.nbytes for p in sets)
     cache = GroundTruthCache(budget_bytes=2 * size)
-    for key in "abc":
-        cache.put(key, sets)
-    assert len(cache) == 2 and cache.get("a") is None and cache.get("c") is sets and cache.nbytes == 2 * size
+    for _ in range(2):  # a scan of three sequences, twice, through a cache that holds two
+        for key in "abc":
+            if cache.get(key) is None:
+                cache.put(key, sets)
+    # full: the first two are kept and hit on the second scan (LRU would have evicted each one
+    # just before it was asked for: no hit at all)
+    assert cache.hits == 2 and cache.misses == 4
+    assert len(cache) == 2 and cache.get("c") is None and cache.get("a") is sets and cache.nbytes == 2 * size
     cache.put("huge", sets * 3)  # larger than the whole budget: not kept, nothing evicted
     assert cache.get("huge") is None and len(cache) == 2
     clone = copy.deepcopy(cache)  # what Lightning / DDP copies of a metric get: an empty cache

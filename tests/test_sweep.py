@@ -132,11 +132,12 @@ def test_untrained_row_evaluates_the_named_trials_initial_network(tmp_path):
         _result(out / t.name, v2v=10.0)
     # b's runs still need their untrained evaluation, and only that; a's runs are done
     cmds = sw._trial_cmds(sweep.trials[2], out / "b/seed=1")
-    assert len(cmds) == 1 and cmds[0][-4:] == ["--ckpt", "untrained", "--out", str(out / "b/seed=1/test_untrained")]
+    assert len(cmds) == 1 and cmds[0][3:] == ["test", str(out / "b/seed=1"), "--ckpt", "untrained"]
     assert sw._trial_cmds(sweep.trials[0], out / "a/seed=1") == []
-    # a fresh run: fit, then the untrained network, then the trained one
+    # a fresh run: fit, then the untrained network and the trained one in one process, in that order
     fresh = sw._trial_cmds(sweep.trials[2], tmp_path / "fresh")
-    assert [c[3] for c in fresh] == ["fit", "test", "test"] and "untrained" in fresh[1] and "untrained" not in fresh[2]
+    assert [c[3] for c in fresh] == ["fit", "test"] and fresh[1][-4:] == ["--ckpt", "untrained", "--ckpt", sw.BEST_OR_LAST]
+    assert sw._trial_cmds(sweep.trials[0], tmp_path / "fresh_a")[1][-2:] == ["--ckpt", sw.BEST_OR_LAST]
     _result(out / "b/seed=1", "test_untrained", v2v=50.0)
     _result(out / "b/seed=2", "test_untrained", v2v=60.0)
     assert sw._trial_cmds(sweep.trials[2], out / "b/seed=1") == []  # both evaluations there: finished
@@ -150,6 +151,14 @@ def test_untrained_row_evaluates_the_named_trials_initial_network(tmp_path):
     assert sw.load_sweep(off).untrained is None and "untrained" not in sw.collect(off, tmp_path / "empty")
     with pytest.raises(ConfigError, match="'untrained: c' names no trial"):
         sw.load_sweep(_sweep(tmp_path, "untrained: c\n"))
+    # `untrained_seeds: first`: the untrained network once, at the first seed (it depends on none)
+    once = _sweep(tmp_path, "seeds: [2, 1]\nuntrained: b\nuntrained_seeds: first\n")
+    assert [t.name for t in sw.load_sweep(once).trials if t.untrained] == ["b/seed=2"]
+    assert [t.name for t in sw.load_sweep(once, seeds=[3, 1]).trials if t.untrained] == ["b/seed=3"]
+    text = sw.collect(once, out)  # b/seed=2's untrained result (60) only, and n is 1 of the 1 planned
+    assert "| untrained | 1.00 | 1.00 | 1.00 | 60.00 | 1.00 | 1.00 | 1 |" in text and "at seed 2 only" in text
+    with pytest.raises(ConfigError, match="'untrained_seeds: some': expected all"):
+        sw.load_sweep(_sweep(tmp_path, "untrained_seeds: some\n"))
 
 
 def test_claims_file_says_which_claims_hold_with_the_numbers(tmp_path):

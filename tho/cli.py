@@ -20,11 +20,12 @@ import sys
 from pathlib import Path
 
 
-def _add_run_args(p: argparse.ArgumentParser, ckpt_help: str, target_required: bool = True) -> None:
+def _add_run_args(p: argparse.ArgumentParser, ckpt_help: str, target_required: bool = True,
+                  several: bool = False) -> None:
     p.add_argument("target", nargs=None if target_required else "?", metavar="RECIPE|RUN_DIR",
                    help="a recipe YAML file or an existing run directory")
     p.add_argument("overrides", nargs="*", metavar="k=v", help="recipe overrides, e.g. trainer.max_epochs=3")
-    p.add_argument("--ckpt", default=None, help=ckpt_help)
+    p.add_argument("--ckpt", default=None, action="append" if several else "store", help=ckpt_help)
 
 
 def _seed_list(text: str) -> list[int]:
@@ -69,8 +70,12 @@ def build_parser() -> argparse.ArgumentParser:
                            description=f"Evaluate a checkpoint on the {what}. With --ckpt PATH and no recipe, "
                            "the recipe stored in the checkpoint is used.")
         _add_run_args(p, "last|best|PATH (required); `untrained`: the freshly initialised network of the "
-                      "recipe (the starting point of `tho fit` with the same seed)", target_required=False)
-        p.add_argument("--out", default=None, help="where to write results (default RUN_DIR/<verb>)")
+                      "recipe (the starting point of `tho fit` with the same seed). Repeat it to evaluate "
+                      "several in one process, the data loaded once and the ground truth's surface samples "
+                      "and kd-trees built once (`--ckpt untrained --ckpt best`)", target_required=False,
+                      several=True)
+        p.add_argument("--out", default=None, help="where to write results (default RUN_DIR/<verb>, "
+                       "RUN_DIR/<verb>_untrained for `untrained`; one checkpoint only)")
         if verb == "test":
             p.add_argument("--protocols", default=None, metavar="all|NAME[,NAME...]",
                            help="also score these evaluation protocols in the same pass (tho, vistracker, window, "
@@ -360,20 +365,63 @@ def _check_protocol_needs(cfg, model) -> None:
         )
 
 
+# several checkpoints in one `tho test`: the ground truth of the whole split is kept between them
+# (its surface samples and kd-trees are half of the CPU evaluation's work; the demo's 21 test
+# sequences hold about 1.4 GB, counted conservatively as 2.7 GB)
+SHARED_GT_CACHE_MB = 4096.0
+
+
+def _check_ckpts(args, verb: str) -> list:
+    """``--ckpt`` as a list; several only as ``untrained`` + one checkpoint, each to its default
+    folder (two would otherwise write the same results)."""
+    from .errors import UserError
+
+    ckpts = args.ckpt or [None]
+    if len(ckpts) == 1:
+        return ckpts
+    named = " ".join(f"--ckpt {c}" for c in ckpts)
+    if args.out:
+        raise UserError(f"tho {verb} {named} --out {args.out}: --out takes one checkpoint; leave it out "
+                        f"(results go to RUN_DIR/{verb} and RUN_DIR/{verb}_untrained) or run one at a time")
+    if len(ckpts) > 2 or sum(c == "untrained" for c in ckpts) != 1:
+        raise UserError(f"tho {verb} {named}: several checkpoints are `untrained` and one other (each has "
+                        f"its own results folder, RUN_DIR/{verb}_untrained and RUN_DIR/{verb}); "
+                        "run the others one at a time with --out")
+    return ckpts
+
+
 def cmd_eval(args) -> int:
-    from .trainer import build_trainer
+    from .metrics.gt_cache import GroundTruthCache
 
     verb = args.verb
     _protocol_overrides(args)
+    ckpts = _check_ckpts(args, verb)
+    shared = GroundTruthCache(int(SHARED_GT_CACHE_MB * 2**20)) if len(ckpts) > 1 else None
+    for i, ckpt in enumerate(ckpts):
+        one = argparse.Namespace(**{**vars(args), "ckpt": ckpt})
+        _eval_one(one, verb, shared)
+        if shared is not None and i > 0:
+            print(f"[tho] {verb} --ckpt {ckpt}: the ground truth's surface samples and kd-trees of {shared.hits} "
+                  f"of {shared.hits + shared.misses} meshes came from --ckpt {ckpts[0]}")
+        if shared is not None:
+            shared.hits = shared.misses = 0
+    return 0
+
+
+def _eval_one(args, verb: str, shared_gt=None) -> None:
+    from .trainer import build_trainer
+
     cfg, dm, model, out = _load_for_eval(args, verb)
     if verb == "test":
         _check_protocol_needs(cfg, model)
+    if shared_gt is not None:
+        model.val_metrics.gt_cache = model.test_metrics.gt_cache = shared_gt
     trainer = build_trainer(cfg, out, for_eval=True)
     if verb == "validate":
         metrics = trainer.validate(model, datamodule=dm)
         for k, v in (metrics[0] if metrics else {}).items():
             print(f"{k}: {v:.4f}")
-        return 0
+        return
     trainer.test(model, datamodule=dm)
     if trainer.global_rank == 0:
         from .evaluation import write_results
@@ -387,7 +435,6 @@ def cmd_eval(args) -> int:
                               protocols=res.get("all"))
         print(table)
         print(f"[tho] results written to {out}")
-    return 0
 
 
 def cmd_config(args) -> int:

@@ -13,6 +13,8 @@ A sweep file::
     overrides: []                 # applied to every trial
     untrained: full               # whose untrained network is the `untrained` row (default: the
                                   # first trial; `false`: none)
+    untrained_seeds: all          # `first`: evaluate it at the first seed only (for networks whose
+                                  # untrained output depends on no seed, as THO's zero-initialised heads)
     demo:                         # `--demo`: the same trials at demo scale on the synthetic world
       base: ../demo.yaml          # each trial's own keys (its delta over its base) go on top
       overrides: []
@@ -23,9 +25,9 @@ A sweep file::
 
 Layout: a trial (a table row: the trial's name, plus ``__<key>=<value>`` per grid key) runs in
 ``OUT/<trial>``; with seeds, once per seed in ``OUT/<trial>/seed=<s>``. ``--seeds 1,2,3`` replaces
-the file's seeds. Each run does ``tho fit``, then (for the ``untrained`` trial) ``tho test --ckpt
-untrained`` into ``test_untrained/``, then ``tho test --ckpt best`` (``last`` when it never
-validated). A killed sweep is resumed by running the same command: finished runs (with
+the file's seeds. Each run does ``tho fit``, then ``tho test --ckpt best`` (``last`` when it never
+validated), for the ``untrained`` trial as ``tho test --ckpt untrained --ckpt best`` (one process;
+the untrained network's results go to ``test_untrained/``, first). A killed sweep is resumed by running the same command: finished runs (with
 ``test/results.json``, and ``test_untrained/results.json`` where wanted) are skipped, a run killed
 during training continues from its ``last.ckpt``. ``--max-parallel`` counts runs (seeds included).
 
@@ -61,7 +63,7 @@ from .run import atomic_write_text
 
 METRIC_LABELS = {"cd_h": "CD_h", "cd_o": "CD_o", "cd_c": "CD_c", "v2v": "V2V", "acc_h": "Acc_h", "acc_o": "Acc_o"}
 ALL_METRICS = list(METRIC_LABELS)
-KEYS = ("name", "trials", "seeds", "grid", "overrides", "untrained", "demo", "table", "claims")
+KEYS = ("name", "trials", "seeds", "grid", "overrides", "untrained", "untrained_seeds", "demo", "table", "claims")
 UNTRAINED = "untrained"  # the row label of the untrained network
 UNTRAINED_DIR = "test_untrained"  # where `tho test --ckpt untrained` writes inside a run directory
 
@@ -203,8 +205,13 @@ def load_sweep(path: Path, *, demo: bool = False, extra: list[str] = (), work: P
     if UNTRAINED in rows:
         raise ConfigError(f"{path}: {UNTRAINED!r} is the untrained network's row; rename that trial")
     untrained = _untrained_row(spec.get("untrained", trials_spec[0]["name"]), rows, [t["name"] for t in trials_spec], path)
+    which = spec.get("untrained_seeds", "all")
+    if which not in ("all", "first"):
+        raise ConfigError(f"{path}: 'untrained_seeds: {which}': expected all (every seed) or first (the first "
+                          "seed only)")
+    first = seeds[0] if seeds else None
     for tr in out:
-        tr.untrained = tr.row == untrained
+        tr.untrained = tr.row == untrained and (which == "all" or tr.seed == first)
     tables = spec.get("table") or [{"title": spec.get("name", "sweep"), "rows": list(rows), "columns": ALL_METRICS}]
     if not isinstance(tables, list) or not all(isinstance(tab, dict) for tab in tables):
         raise ConfigError(f"{path}: 'table' must be a list of {{title, rows, columns}}")
@@ -260,11 +267,12 @@ def _trial_cmds(trial: Trial, run_dir: Path) -> list[list[str]]:
             cmds.append([*tho, "fit", str(run_dir), "--ckpt", "last"])  # killed mid-training: continue
         else:
             cmds.append([*tho, "fit", str(trial.recipe), f"run.dir={run_dir}", *trial.overrides])
-    # before the trained test, so a run with test/results.json has its baseline too
-    if trial.untrained and _results(run_dir, UNTRAINED_DIR) is None:
-        cmds.append([*tho, "test", str(run_dir), "--ckpt", "untrained", "--out", str(run_dir / UNTRAINED_DIR)])
-    if not tested:
-        cmds.append([*tho, "test", str(run_dir), "--ckpt", BEST_OR_LAST])
+    # the untrained network before the trained one, so a run with test/results.json has its baseline
+    # too; both in one process, which builds the ground truth's samples and kd-trees once
+    ckpts = ["untrained"] if trial.untrained and _results(run_dir, UNTRAINED_DIR) is None else []
+    ckpts += [] if tested else [BEST_OR_LAST]
+    if ckpts:
+        cmds.append([*tho, "test", str(run_dir), *(a for c in ckpts for a in ("--ckpt", c))])
     return cmds
 
 
@@ -454,6 +462,7 @@ def collect(path: Path, out: Path, *, seeds: list[int] | None = None, sweep: Swe
             runs.append((UNTRAINED, t, r["summary"]))
     order = [*sweep.rows, *([UNTRAINED] if sweep.untrained else [])]
     expected = {row: len(sweep.seeds or [None]) for row in order}
+    expected[UNTRAINED] = sum(t.untrained for t in sweep.trials)
     agg: dict[str, dict[str, Stat]] = {}
     for row in order:
         vals = [s for r, _, s in runs if r == row]
@@ -488,8 +497,10 @@ def collect(path: Path, out: Path, *, seeds: list[int] | None = None, sweep: Swe
     md.write("Mean ± sample std (ddof=1) over the seeds; n = runs with results (of those planned); a single "
              "run (n=1) shows its value without std.")
     if sweep.untrained:
+        at = [t.seed for t in sweep.trials if t.untrained]
+        where = "per seed" if len(at) == len(sweep.seeds or [None]) else f"at seed {', '.join(map(str, at))} only"
         md.write(f" `{UNTRAINED}`: the network `{sweep.untrained}` starts from (`tho test --ckpt untrained`), "
-                 "per seed.")
+                 f"{where}.")
     md.write("\n")
     text = md.getvalue()
     atomic_write_text(out / "ablation_table.md", text)

@@ -5,7 +5,9 @@
 # tables show mean ± std over the seeds and ablation_claims.md checks the paper's claims below.
 name: ablations
 seeds: [1, 2, 3]
-untrained: full          # the `untrained` row: the network `full` starts from, per seed
+untrained: full          # the `untrained` row: the network `full` starts from,
+untrained_seeds: first   # at the first seed only: it depends on no seed (zero-initialised output layers;
+                         # tests/test_fit_e2e.py; ablations-v3 measured the same figures at all three)
 trials:
   - {name: full, recipe: ../full.yaml}
   - {name: wo_scat, recipe: ../ablations/wo_scat.yaml}

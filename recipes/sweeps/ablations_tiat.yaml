@@ -4,6 +4,7 @@
 name: ablations_tiat
 seeds: [1, 2, 3]
 untrained: full
+untrained_seeds: first   # it depends on no seed (ablations.yaml)
 trials:
   - {name: full, recipe: ../full.yaml}
   - {name: wo_tiat, recipe: ../ablations/wo_tiat.yaml}

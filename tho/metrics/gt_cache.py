@@ -5,7 +5,12 @@ sequence name and frame) and their kd-trees are the same each time, and building
 third of the CPU evaluation. :class:`GroundTruthCache` keeps them, keyed by everything they depend
 on -- the sequence name, mesh, sample stream, seed, number of samples, and a digest of the ground
 truth vertices and faces themselves, so a changed ground truth under the same name is a miss, not
-a stale hit -- least recently used first out beyond a memory budget.
+a stale hit -- within a memory budget.
+
+Once the budget is full, new entries are not kept (the ones kept stay). Evaluations scan a split
+in the same order every time; with a split larger than the budget, evicting the least recently
+used entry would evict each sequence just before the next scan asks for it (no hit at all), while
+keeping the first ones hits them on every scan.
 """
 
 from __future__ import annotations
@@ -47,18 +52,15 @@ class GroundTruthCache:
         if entry is None:
             self.misses += 1
             return None
-        self._entries.move_to_end(key)
         self.hits += 1
         return entry[0]
 
     def put(self, key: Hashable, frames: list[PointSet]) -> None:
         size = sum(p.nbytes for p in frames)
-        if size > self.budget_bytes:  # a sequence larger than the whole budget is not kept
-            return
         if key in self._entries:
             self.nbytes -= self._entries.pop(key)[1]
-        while self._entries and self.nbytes + size > self.budget_bytes:
-            self.nbytes -= self._entries.popitem(last=False)[1][1]
+        if self.nbytes + size > self.budget_bytes:  # full: kept entries stay (module docstring)
+            return
         self._entries[key] = (frames, size)
         self.nbytes += size
 
