@@ -149,7 +149,7 @@ def test_the_ablation_sweep_at_demo_scale_is_the_demo_plus_each_ablation(tmp_pat
 
     trials = expand(REPO / "recipes/sweeps/ablations.yaml", demo=True, extra=[], work=tmp_path)
     assert sorted({t.seed for t in trials}) == [1, 2, 3]
-    assert [t.name for t in trials if t.untrained] == ["full/seed=1", "full/seed=2", "full/seed=3"]
+    assert [t.name for t in trials if t.untrained] == ["full/seed=1"]  # untrained_seeds: first
     cfgs = {t.row: load_recipe(t.recipe, t.overrides) for t in trials if t.seed == 1}
     assert sorted(cfgs) == sorted(["full", "wo_scat", "w_or", "wo_tiat", "wo_rope", "wo_glmd", "wo_fg"])
     demo = load_recipe(DEMO, ["seed=1"])
