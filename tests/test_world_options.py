@@ -11,7 +11,7 @@ import pytest
 
 from conftest import DEMO, run_tho
 from tho.synth import WorldOptions
-from tho.synth.options import perturb_mask
+from tho.synth.options import Occluder, perturb_mask
 
 SMALL = dict(sequences=3, frames=12, seed=3, width=48, height=36, workers=1)
 
@@ -36,11 +36,12 @@ WORLDS = {  # the default world, the same with every option spelled out at its d
     # motion options (they touch disjoint parts: the walk before the stop, the motion after the
     # grasp), and noisy masks
     "default": {},
-    "explicit": dict(walk_m=(0.6, 1.0), speed=1.0, mask_noise_px=0.0),
+    "explicit": dict(walk_m=(0.6, 1.0), speed=1.0, mask_noise_px=0.0, occlusion=0.0),
     "changed": dict(walk_m=(0.0, 0.0), speed=2.0),
     # masks are compared at a size where 2 px is a boundary error, not most of the object
     "clean_96": dict(size=dict(sequences=2, width=96, height=72)),
     "noisy_96": dict(size=dict(sequences=2, width=96, height=72), mask_noise_px=2.0),
+    "occluded_96": dict(size=dict(sequences=2, width=96, height=72), occlusion=0.4),
 }
 
 
@@ -116,6 +117,60 @@ def test_mask_noise_perturbs_only_the_input_masks(worlds):
         np.testing.assert_array_equal(o0["trans"], o1["trans"])
 
 
+def test_occlusion_hides_part_of_the_object_behind_the_person(worlds):
+    from tho.synth.sequence import frame_name
+
+    hidden = []
+    for seq in _seqs(worlds["clean_96"]):
+        clean, occl = worlds["clean_96"] / "sequences" / seq, worlds["occluded_96"] / "sequences" / seq
+        for f in range(SMALL["frames"]):
+            a, b = clean / frame_name(f), occl / frame_name(f)
+            assert (a / "k1.obj_rend_full.png").read_bytes() == (b / "k1.obj_rend_full.png").read_bytes()
+            obj_a, obj_b = _mask(a / "k1.obj_rend_mask.png") > 0, _mask(b / "k1.obj_rend_mask.png") > 0
+            per_a, per_b = _mask(a / "k1.person_mask.png") > 0, _mask(b / "k1.person_mask.png") > 0
+            # the hand only takes pixels from the object and gives them to the person
+            assert not (obj_b & ~obj_a).any() and not (per_a & ~per_b).any()
+            assert ((obj_a & ~obj_b) <= per_b).all()
+            img_a = cv2.imread(str(a / "k1.color.jpg")).astype(int)
+            img_b = cv2.imread(str(b / "k1.color.jpg")).astype(int)
+            assert np.abs(img_a - img_b)[~cv2.dilate((per_b & ~per_a).astype(np.uint8), np.ones((9, 9)))
+                                        .astype(bool)].max() <= 40  # JPEG ringing near the hand only
+            if obj_a.sum() > 15:  # the object is small at this size (15-80 pixels)
+                hidden.append(1 - obj_b.sum() / obj_a.sum())
+    # 0.4 of the full object's box-ellipse, drifting over the box: on average a good part of the
+    # visible object, never all of it in every frame
+    hidden = np.array(hidden)
+    assert len(hidden) >= 5 and 0.15 < hidden.mean() < 0.6 and (hidden > 0).mean() > 0.8, hidden
+    for seq in _seqs(worlds["clean_96"]):  # the annotations are the same
+        (h0, o0), (h1, o1) = _fits(worlds["clean_96"], seq), _fits(worlds["occluded_96"], seq)
+        np.testing.assert_array_equal(h0["poses"], h1["poses"])
+        np.testing.assert_array_equal(o0["trans"], o1["trans"])
+    manifest = json.loads((worlds["occluded_96"] / "synth_manifest.json").read_text())
+    assert manifest["params"]["options"] == {"occlusion": 0.4}
+
+
+def test_occluder_moves_smoothly_and_leaves_frames_without_the_object():
+    full = np.zeros((60, 80), bool)
+    full[20:40, 20:60] = True
+    rgb = np.zeros((60, 80, 3), np.uint8)
+    person = np.zeros_like(full)
+    person[:, :10] = True
+    rgb[person] = (200, 100, 50)
+    hand = Occluder.draw(np.random.default_rng(0), 0.3)
+    covered, centres = [], []
+    for t in range(90):
+        img, per, obj = hand.apply(t, rgb, person, full, full)
+        covered.append((full & ~obj).sum() / full.sum())
+        ys, xs = np.nonzero(per & ~person)
+        centres.append((xs.mean(), ys.mean()))
+        assert (img[per & ~person] == (200, 100, 50)).all()  # the person's colour
+    steps = np.linalg.norm(np.diff(np.array(centres), axis=0), axis=1)
+    assert steps.max() < 2.5 and np.ptp(np.array(centres)[:, 0]) > 8  # drifts, no jumps
+    assert 0.1 < np.mean(covered) < 0.35 and max(covered) <= 0.32
+    empty = np.zeros_like(full)
+    assert all(x is y for x, y in zip(hand.apply(5, rgb, person, empty, empty), (rgb, person, empty)))
+
+
 def test_perturb_mask_is_boundary_noise():
     m = np.zeros((60, 80), np.uint8)
     cv2.circle(m, (40, 30), 18, 255, -1)
@@ -132,7 +187,8 @@ def test_perturb_mask_is_boundary_noise():
 @pytest.mark.parametrize(
     "override, key",
     [("data.world.speed=0", "data.world"), ("data.world.walk_m=[1.0,0.5]", "data.world"),
-     ("data.world.mask_noise_px=-1", "data.world"), ("data.world.colour=1", "data.world.colour")],
+     ("data.world.mask_noise_px=-1", "data.world"), ("data.world.occlusion=0.95", "data.world"),
+     ("data.world.colour=1", "data.world.colour")],
 )
 def test_bad_world_options_are_refused(override, key):
     r = run_tho("config", str(DEMO), override, check=False)

@@ -140,6 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--speed", type=float, default=1.0, help="world option: scale of the motion after the grasp")
     ps.add_argument("--mask-noise-px", type=float, default=0.0,
                     help="world option: segmentation-like boundary noise of the input masks, pixels")
+    ps.add_argument("--occlusion", type=float, default=0.0,
+                    help="world option: area fraction of the object that an occluding hand covers (0-0.8)")
     pc = dsub.add_parser("check", help="validate a dataset tree", description="Validate a BEHAVE or InterCap tree "
                          "and print what is missing or inconsistent; non-zero exit when unusable.")
     pc.add_argument("root")
@@ -527,7 +529,8 @@ def cmd_data(args) -> int:
 
         templates = dict(template_from_spec(spec) for spec in args.template) or None
         try:
-            options = WorldOptions(walk_m=tuple(args.walk_m), speed=args.speed, mask_noise_px=args.mask_noise_px)
+            options = WorldOptions(walk_m=tuple(args.walk_m), speed=args.speed, mask_noise_px=args.mask_noise_px,
+                                   occlusion=args.occlusion)
             path = generate_world(Path(args.out), sequences=args.sequences, frames=args.frames, seed=args.seed,
                                   width=args.width, height=args.height, workers=args.workers, templates=templates,
                                   options=options)

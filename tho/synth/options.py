@@ -19,6 +19,15 @@ a world that has the phenomenon instead of being tuned to the table:
     (``k*.person_mask.png``, ``k*.obj_rend_mask.png``) get a smooth random boundary displacement
     of about ``mask_noise_px`` pixels and a random one-pixel dilation or erosion per frame. The
     full object mask (``obj_rend_full``), the images and every annotation stay exact.
+``occlusion``
+    The object occluded by the person's other hand or forearm, beyond what the body already hides:
+    a solid ellipse in the person's mean colour is drawn in front of the object in every frame. It
+    is the object's full-mask bounding box's inscribed ellipse scaled by ``sqrt(occlusion)``, so
+    that centred it covers about ``occlusion`` of the object, and its centre drifts smoothly across
+    the box (two slow sinusoids per sequence, periods 40-80 frames), as a hand moving over the
+    object does. Its pixels join the person mask and leave the visible object mask
+    (``obj_rend_mask``) and the image; the full object mask and every annotation stay exact. It
+    is drawn before ``mask_noise_px`` perturbs the masks.
 
 An option left at its default is not written to the world's manifest, so worlds generated
 before an option existed stay valid; a world with any other value is a different world (its own
@@ -37,6 +46,7 @@ class WorldOptions:
     walk_m: tuple[float, float] = (0.6, 1.0)  # approach walk, metres (uniform range)
     speed: float = 1.0  # scale of the displacements after the grasp
     mask_noise_px: float = 0.0  # boundary noise of the input masks, pixels (0 = exact masks)
+    occlusion: float = 0.0  # area fraction of the object an occluding hand covers (0 = none)
 
     def __post_init__(self):
         walk = tuple(float(x) for x in self.walk_m)
@@ -47,6 +57,8 @@ class WorldOptions:
             raise ValueError(f"world option speed must be in (0, 4], got {self.speed}")
         if not 0.0 <= float(self.mask_noise_px) <= 16.0:
             raise ValueError(f"world option mask_noise_px must be in [0, 16] pixels, got {self.mask_noise_px}")
+        if not 0.0 <= float(self.occlusion) <= 0.8:
+            raise ValueError(f"world option occlusion must be an area fraction in [0, 0.8], got {self.occlusion}")
 
     def changed(self) -> dict:
         """The options that differ from the defaults (what the manifest records)."""
@@ -86,3 +98,39 @@ def perturb_mask(mask: np.ndarray, rng: np.random.Generator, px: float) -> np.nd
     elif op == 2:
         warped = cv2.erode(warped, kernel)
     return warped
+
+
+@dataclass(frozen=True)
+class Occluder:
+    """One sequence's occluding hand (``occlusion`` in the module docstring): its size and the
+    phases and periods (frames) of its centre's drift across the object's box."""
+
+    fraction: float
+    phase: tuple[float, float]
+    period: tuple[float, float]
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, fraction: float) -> "Occluder":
+        return cls(float(fraction), tuple(rng.uniform(0.0, 2 * np.pi, 2)), tuple(rng.uniform(40.0, 80.0, 2)))
+
+    def apply(self, t: int, rgb: np.ndarray, person: np.ndarray, obj: np.ndarray, obj_full: np.ndarray):
+        """Frame ``t``'s image ``[H, W, 3]`` uint8 and visible person / object masks ``[H, W]``
+        bool with the hand in front of the object (``obj_full [H, W]`` bool places it) -> the
+        same three, new arrays. Nothing changes in a frame without the object."""
+        import cv2
+
+        ys, xs = np.nonzero(obj_full)
+        if xs.size == 0 or self.fraction <= 0:
+            return rgb, person, obj
+        x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+        w, h = x1 - x0, y1 - y0
+        drift = [0.5 * np.sin(2 * np.pi * t / self.period[i] + self.phase[i]) for i in range(2)]
+        centre = (int(round(x0 + w * (0.5 + 0.5 * drift[0]))), int(round(y0 + h * (0.5 + 0.5 * drift[1]))))
+        axes = tuple(max(1, int(round(np.sqrt(self.fraction) * side / 2))) for side in (w, h))
+        hand = np.zeros(obj.shape, np.uint8)
+        cv2.ellipse(hand, centre, axes, 0.0, 0.0, 360.0, 1, -1)
+        hand = hand.astype(bool)
+        colour = rgb[person].mean(axis=0) if person.any() else np.array([180.0, 140.0, 120.0])
+        rgb = rgb.copy()
+        rgb[hand] = np.round(colour).astype(np.uint8)
+        return rgb, person | hand, obj & ~hand

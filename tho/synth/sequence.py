@@ -22,7 +22,7 @@ from . import writer
 from .body import vertex_parts
 from .gvhmr import gvhmr_results
 from .motion import Kinematics, plan_motion
-from .options import WorldOptions, perturb_mask
+from .options import Occluder, WorldOptions, perturb_mask
 from .objects import ObjectShape
 from .render import KINECTS, Camera, Room, backdrop, body_colors, date_cameras, random_room, render_frame, sensor_noise
 
@@ -162,6 +162,9 @@ def write_sequence(root: Path, spec: SequenceSpec, settings: RenderSettings, sha
 
     def input_mask(mask: np.ndarray) -> np.ndarray:
         return mask if mask_rng is None else perturb_mask(mask, mask_rng, opts.mask_noise_px)
+    # the occluding hand: its own stream too, drawn once per sequence (the same hand in every view)
+    hand = Occluder.draw(np.random.default_rng([settings.seed, 10, spec.index]), opts.occlusion) \
+        if opts.occlusion > 0 else None
     for f in range(T):
         fdir = seq_dir / frame_name(f)
         fdir.mkdir()
@@ -171,9 +174,12 @@ def write_sequence(root: Path, spec: SequenceSpec, settings: RenderSettings, sha
             body = (verts_np[f] @ R_k.T + t_k, body_normals[f] @ R_k.T, faces, albedo)
             obj = (obj_verts[f] @ R_k.T + t_k, obj_normals[f] @ R_k.T, shape)
             fr = render_frame(cams[k], back, body, obj, shadows, noise[dy : dy + settings.height, dx : dx + settings.width])
-            writer.save_jpg(fdir / f"k{k}.color.jpg", fr.rgb)
-            writer.save_mask(fdir / f"k{k}.person_mask.png", input_mask(fr.person))
-            writer.save_mask(fdir / f"k{k}.obj_rend_mask.png", input_mask(fr.obj))
+            rgb, person, obj_visible = fr.rgb, fr.person, fr.obj
+            if hand is not None:
+                rgb, person, obj_visible = hand.apply(f, rgb, person, obj_visible, fr.obj_full)
+            writer.save_jpg(fdir / f"k{k}.color.jpg", rgb)
+            writer.save_mask(fdir / f"k{k}.person_mask.png", input_mask(person))
+            writer.save_mask(fdir / f"k{k}.obj_rend_mask.png", input_mask(obj_visible))
             writer.save_mask(fdir / f"k{k}.obj_rend_full.png", fr.obj_full)
 
     date_cfg = f"../../calibs/{spec.date}/config"
