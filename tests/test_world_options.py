@@ -3,13 +3,14 @@ phenomenon, the defaults give the world as before, and bad values are refused wi
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import cv2
 import numpy as np
 import pytest
 
-from conftest import DEMO, run_tho
+from conftest import DEMO, REPO, run_tho
 from tho.synth import WorldOptions
 from tho.synth.options import Occluder, perturb_mask
 
@@ -147,6 +148,14 @@ def test_occlusion_hides_part_of_the_object_behind_the_person(worlds):
         np.testing.assert_array_equal(o0["trans"], o1["trans"])
     manifest = json.loads((worlds["occluded_96"] / "synth_manifest.json").read_text())
     assert manifest["params"]["options"] == {"occlusion": 0.4}
+    # tools/analysis/visibility.py, which reports how much of the object a world's masks show
+    spec = importlib.util.spec_from_file_location("visibility", REPO / "tools" / "analysis" / "visibility.py")
+    vis = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(vis)
+    clean, occl = (vis.visible_fractions(worlds[w], every=1) for w in ("clean_96", "occluded_96"))
+    for split in ("test", "train"):
+        assert len(clean[split]) == len(occl[split]) > 0
+        assert np.mean(occl[split]) < np.mean(clean[split]) - 0.1 and max(clean[split]) <= 1.0
 
 
 def test_occluder_moves_smoothly_and_leaves_frames_without_the_object():
