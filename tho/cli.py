@@ -368,8 +368,8 @@ def _check_protocol_needs(cfg, model) -> None:
 
 
 # several checkpoints in one `tho test`: the ground truth of the whole split is kept between them
-# (its surface samples and kd-trees are half of the CPU evaluation's work; the demo's 21 test
-# sequences hold about 1.4 GB, counted conservatively as 2.7 GB)
+# (its surface samples and kd-trees are about a third of the CPU evaluation's work); the demo's 21
+# test sequences take 2.7 GB by the cache's own (conservative) count
 SHARED_GT_CACHE_MB = 4096.0
 
 
