@@ -239,7 +239,7 @@ def _seed(cfg) -> None:
     L.seed_everything(int(cfg.get("seed", 0)), workers=True, verbose=False)
 
 
-def _fresh(cfg, source=None):
+def _fresh(cfg, source=None, dm=None):
     """The datamodule and the freshly initialised THOSystem that `tho fit` starts from; also
     `tho test --ckpt untrained`, so the baseline is exactly that starting point. ``source``: the
     unresolved recipe the checkpoints keep (tho.portable)."""
@@ -247,8 +247,9 @@ def _fresh(cfg, source=None):
     from .trainer import build_datamodule
 
     _seed(cfg)  # before anything is built
-    dm = build_datamodule(cfg)
-    dm.prepare_data()  # e.g. generates the synthetic world, whose body-model files THOSystem reads
+    if dm is None:
+        dm = build_datamodule(cfg)
+        dm.prepare_data()  # e.g. generates the synthetic world, whose body-model files THOSystem reads
     system = THOSystem(cfg, recipe_source=source)
     if system.net.cfg.object_mean_init:  # the starting point is part of the untrained network
         system.net.start_object_at_mean(dm.dataset("train").records)
@@ -289,8 +290,10 @@ def cmd_fit(args) -> int:
     return 0
 
 
-def _load_for_eval(args, verb: str):
-    """(recipe, datamodule, model, output dir) of `tho validate|test`.
+def _load_for_eval(args, verb: str, dm=None):
+    """(recipe, datamodule, model, output dir) of `tho validate|test`; ``dm``: the datamodule of
+    an earlier checkpoint of the same command (same target and overrides, so the same data),
+    reused with its sequences already read.
 
     A stored recipe (checkpoint or run directory) is resolved where it is used (tho.portable): a
     missing asset is an error naming it, and no dataset is generated for it."""
@@ -320,7 +323,7 @@ def _load_for_eval(args, verb: str):
             raise SystemExit(f"tho {verb}: --ckpt last|best|untrained|PATH is required")
         if args.ckpt == "untrained":  # the baseline: the network `tho fit` starts from (same seed)
             out = check_out_dir(Path(args.out) if args.out else ctx.run_dir / f"{verb}_untrained", "--out")
-            fresh = _fresh(ctx.cfg, ctx.source)
+            fresh = _fresh(ctx.cfg, ctx.source, dm)
             runmod.commit(ctx, verb, args.overrides)
             return (ctx.cfg, *fresh, out)
         ckpt = runmod.resolve_ckpt(args.ckpt, ctx.run_dir if runmod.is_run_dir(ctx.run_dir) else None)
@@ -331,9 +334,10 @@ def _load_for_eval(args, verb: str):
         out = Path(args.out) if args.out else ctx.run_dir / verb
     check_out_dir(out, "--out")
     _seed(cfg)
-    dm = build_datamodule(cfg)
-    dm.make_missing_data = not stored  # a stored run's dataset is found, never made anew here
-    dm.prepare_data()
+    if dm is None:
+        dm = build_datamodule(cfg)
+        dm.make_missing_data = not stored  # a stored run's dataset is found, never made anew here
+        dm.prepare_data()
     model = load_system(ckpt, OmegaConf.to_container(cfg, resolve=True))
     if ctx is not None:
         runmod.commit(ctx, verb, args.overrides)  # only once the recipe, data and model are good
@@ -399,9 +403,10 @@ def cmd_eval(args) -> int:
     _protocol_overrides(args)
     ckpts = _check_ckpts(args, verb)
     shared = GroundTruthCache(int(SHARED_GT_CACHE_MB * 2**20)) if len(ckpts) > 1 else None
+    dm = None
     for i, ckpt in enumerate(ckpts):
         one = argparse.Namespace(**{**vars(args), "ckpt": ckpt})
-        _eval_one(one, verb, shared)
+        dm = _eval_one(one, verb, shared, dm)
         if shared is not None and i > 0:
             print(f"[tho] {verb} --ckpt {ckpt}: the ground truth's surface samples and kd-trees of {shared.hits} "
                   f"of {shared.hits + shared.misses} meshes came from --ckpt {ckpts[0]}")
@@ -410,10 +415,13 @@ def cmd_eval(args) -> int:
     return 0
 
 
-def _eval_one(args, verb: str, shared_gt=None) -> None:
+def _eval_one(args, verb: str, shared_gt=None, dm=None):
+    """Evaluate ``args.ckpt``; returns the datamodule, for the next checkpoint of the command."""
     from .trainer import build_trainer
 
-    cfg, dm, model, out = _load_for_eval(args, verb)
+    if dm is not None:
+        dm.attach_feature_cache(None)  # a cached backbone's features are reopened for this model
+    cfg, dm, model, out = _load_for_eval(args, verb, dm)
     if verb == "test":
         _check_protocol_needs(cfg, model)
     if shared_gt is not None:
@@ -423,7 +431,7 @@ def _eval_one(args, verb: str, shared_gt=None) -> None:
         metrics = trainer.validate(model, datamodule=dm)
         for k, v in (metrics[0] if metrics else {}).items():
             print(f"{k}: {v:.4f}")
-        return
+        return dm
     trainer.test(model, datamodule=dm)
     if trainer.global_rank == 0:
         from .evaluation import write_results
@@ -437,6 +445,7 @@ def _eval_one(args, verb: str, shared_gt=None) -> None:
                               protocols=res.get("all"))
         print(table)
         print(f"[tho] results written to {out}")
+    return dm
 
 
 def cmd_config(args) -> int:

@@ -27,8 +27,8 @@ Layout: a trial (a table row: the trial's name, plus ``__<key>=<value>`` per gri
 ``OUT/<trial>``; with seeds, once per seed in ``OUT/<trial>/seed=<s>``. ``--seeds 1,2,3`` replaces
 the file's seeds. Each run does ``tho fit``, then ``tho test --ckpt best`` (``last`` when it never
 validated), for the ``untrained`` trial as ``tho test --ckpt untrained --ckpt best`` (one process;
-the untrained network's results go to ``test_untrained/``, first). A killed sweep is resumed by running the same command: finished runs (with
-``test/results.json``, and ``test_untrained/results.json`` where wanted) are skipped, a run killed
+the untrained network's results go to ``test_untrained/``, first). A killed sweep is resumed by
+running the same command: finished runs (with ``test/results.json``, and ``test_untrained/results.json`` where wanted) are skipped, a run killed
 during training continues from its ``last.ckpt``. ``--max-parallel`` counts runs (seeds included).
 
 Afterwards the results are collected: per row and metric the mean, the sample std (ddof=1; none

@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import hashlib
-from collections import OrderedDict
 from typing import Hashable, Iterator, Optional
 
 import torch
@@ -42,7 +41,7 @@ class GroundTruthCache:
 
     def __init__(self, budget_bytes: int = 1 << 30):
         self.budget_bytes = int(budget_bytes)
-        self._entries: OrderedDict[Hashable, tuple[list[PointSet], int]] = OrderedDict()
+        self._entries: dict[Hashable, tuple[list[PointSet], int]] = {}
         self.nbytes = 0
         self.hits = 0
         self.misses = 0

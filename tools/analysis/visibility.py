@@ -1,6 +1,6 @@
 """How much of the object THO's input masks show: per split, the visible object mask
 (``k1.obj_rend_mask.png``) against the full one (``k1.obj_rend_full.png``) of a BEHAVE-layout tree
-(the synthetic world's), every ``--every``-th frame. The figure behind "the object is 92% visible
+(the synthetic world's), every ``--every``-th frame, split by the tree's ``split.json``. The figure behind "the object is 92% visible
 on average in the test frames" (docs/results/ablations.md), and what a world option such as
 ``occlusion`` changes.
 
@@ -15,10 +15,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from tho.data.splits import read_split
+
 
 def visible_fractions(root: Path, every: int) -> dict[str, list[float]]:
     """``{"test": [...], "train": [...]}``: visible / full object pixels per sampled frame with
-    any of the object in view; the test split is the Date03 sequences (BEHAVE's)."""
+    any of the object in view; the splits are those of ``ROOT/split.json`` (the recipes')."""
+    split = read_split(root / "split.json")
+    test = set(split.test)
     out: dict[str, list[float]] = {"test": [], "train": []}
     for seq in sorted((root / "sequences").iterdir()):
         frames = sorted(p for p in seq.iterdir() if p.is_dir())
@@ -30,7 +34,7 @@ def visible_fractions(root: Path, every: int) -> dict[str, list[float]]:
                                  "frame folder with both masks is expected)")
             n = int((full > 0).sum())
             if n:
-                out["test" if seq.name.startswith("Date03") else "train"].append(float(((vis > 0) & (full > 0)).sum()) / n)
+                out["test" if seq.name in test else "train"].append(float(((vis > 0) & (full > 0)).sum()) / n)
     return out
 
 
