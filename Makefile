@@ -8,6 +8,9 @@ BIN := $(VENV)/bin
 TORCH_SPEC ?= torch==2.13.0
 STAMP := $(shell date +%Y%m%d-%H%M%S)
 DEMO_DIR ?= runs/demo/$(STAMP)
+# recipe overrides for the demo's fit, e.g. `make demo DEMO_ARGS='data.crop.size=128'` (more accurate,
+# about 3 min longer: docs/results/diagnosis.md, section 9)
+DEMO_ARGS ?=
 
 .PHONY: install demo test bench clean-venv
 
@@ -20,7 +23,7 @@ $(VENV)/.installed: pyproject.toml setup.py
 	touch $@
 
 demo: install
-	$(BIN)/tho fit recipes/demo.yaml run.dir=$(DEMO_DIR)
+	$(BIN)/tho fit recipes/demo.yaml run.dir=$(DEMO_DIR) $(DEMO_ARGS)
 	# the baseline (the network fit started from), then the trained network: one process, so the
 	# test split and its ground truth's surface samples and kd-trees are prepared once
 	$(BIN)/tho test $(DEMO_DIR) --ckpt untrained --ckpt best

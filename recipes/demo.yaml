@@ -34,8 +34,11 @@ data:
   width: 320
   height: 240
   batch_size: 4
-  num_workers: 1
-  pose_in_loader: true   # CPU: the loader's worker poses the SMPL-H meshes beside the step
+  # No loader worker: on two cores a worker process contends with the step's two threads (OpenMP
+  # waits on a preempted thread) and the steps ran 18% slower (1.14 against 0.97 steps/s), with the
+  # very same batches and losses (docs/results/diagnosis.md, section 9)
+  num_workers: 0
+  pose_in_loader: true   # the loader poses the SMPL-H meshes (in the training process here)
   clip_len: 16
   object_tokens: 64
   train_clips_per_epoch: 64
