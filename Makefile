@@ -8,8 +8,8 @@ BIN := $(VENV)/bin
 TORCH_SPEC ?= torch==2.13.0
 STAMP := $(shell date +%Y%m%d-%H%M%S)
 DEMO_DIR ?= runs/demo/$(STAMP)
-# recipe overrides for the demo's fit, e.g. `make demo DEMO_ARGS='data.crop.size=128'` (more accurate,
-# about 3 min longer: docs/results/diagnosis.md, section 9)
+# recipe overrides for the demo's fit, e.g. `make demo DEMO_ARGS='seed=1'` or `DEMO_ARGS='data.crop.size=96'`
+# (the crop of the ablation sweeps in docs/results/ablations.md; 20% faster steps)
 DEMO_ARGS ?=
 
 .PHONY: install demo test bench clean-venv

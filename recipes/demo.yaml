@@ -1,6 +1,6 @@
 # The demo: THO on the synthetic world, small enough for two CPU cores in minutes.
 # Same network and losses as full.yaml, scaled down: a stand-in ViT instead of DINOv3, the
-# oracle prior (ground truth + temporally correlated noise) instead of GVHMR, 96-pixel crops,
+# oracle prior (ground truth + temporally correlated noise) instead of GVHMR, 128-pixel crops,
 # width 128, 2 TIAT layers with window 16, 30 epochs of 16 steps (batch 4, lr 1e-3; with the
 # pelvis-frame object head and the mean-pose start 1e-3 beats 3e-4: docs/results/diagnosis.md).
 # Three deviations from full.yaml against the object's jitter (below: frame token masking,
@@ -46,7 +46,9 @@ data:
   val_max_frames: 45
   crop:
     mode: interaction
-    size: 96
+    # 128 rather than 96: the object is placed better at the same steps (CD_o 18.75 +- 0.78 against
+    # 20.04 +- 0.64 over 4 seeds), for 1.29x the time per step (docs/results/diagnosis.md, section 9)
+    size: 128
     margin: 1.2
   human_prior:
     name: oracle

@@ -27,6 +27,9 @@ data:
   val_max_frames: 90
   feature_cache:
     enabled: true
+  crop:
+    size: 96                   # not the demo's 128: with this frozen pretrained stand-in 128 gained nothing
+                               # (docs/results/diagnosis.md, section 9); the pretrained checkpoint is of 96
 
 model:
   backbone:                    # the demo's stand-in, wider and deeper, frozen and pretrained
