@@ -9,7 +9,7 @@ TORCH_SPEC ?= torch==2.13.0
 STAMP := $(shell date +%Y%m%d-%H%M%S)
 DEMO_DIR ?= runs/demo/$(STAMP)
 # recipe overrides for the demo's fit, e.g. `make demo DEMO_ARGS='seed=1'` or `DEMO_ARGS='data.crop.size=96'`
-# (the crop of the ablation sweeps in docs/results/ablations.md; 20% faster steps)
+# (the crop of the ablation sweeps in docs/results/ablations.md; a step takes 1 / 1.29 of the time)
 DEMO_ARGS ?=
 
 .PHONY: install demo test bench clean-venv

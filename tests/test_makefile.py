@@ -11,7 +11,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
+# make is what the README's two commands and .ci/run use, so CI always has it; pytest run directly on
+# a machine without make (the package does not need it) has no Makefile to test
+@pytest.mark.skipif(shutil.which("make") is None, reason="make is not installed: the Makefile cannot be planned")
 def test_demo_passes_recipe_overrides_to_the_fit(tmp_path):
     venv = tmp_path / "venv"
     (venv).mkdir()
