@@ -183,3 +183,34 @@ def test_a_trained_backbone_cannot_use_the_cache(world, tmp_path):
     cfg = recipe(world, tmp_path, "model.backbone.frozen=false")
     with pytest.raises(ValueError, match="frozen backbone"):
         fc.build_feature_cache(cfg, progress=False)
+
+
+def test_one_datamodule_reopens_the_cache_for_each_model_it_serves(built):
+    """`tho test --ckpt untrained --ckpt best` evaluates two models with one datamodule: the store
+    opened for the first backbone must not serve the second without its weights being checked."""
+    cfg, _ = built
+    dm = build_datamodule(cfg)
+
+    def validate(system):
+        trainer = L.Trainer(
+            accelerator="cpu", limit_val_batches=1, logger=False, enable_checkpointing=False,
+            enable_progress_bar=False, enable_model_summary=False, use_distributed_sampler=False,
+        )
+        trainer.validate(system, datamodule=dm, verbose=False)
+
+    first = seeded_system(cfg)
+    validate(first)
+    store = dm.dataset("val").features
+    assert store is not None
+    validate(first)  # the same model again: the same store
+    assert dm.dataset("val").features is store
+
+    second = seeded_system(cfg)  # other objects, the cache's weights: reopened and served
+    validate(second)
+    assert dm.dataset("val").features is not store and dm.dataset("val").features is not None
+
+    third = seeded_system(cfg)  # weights the cache was not built with: refused, not served
+    with torch.no_grad():
+        third.net.backbone.patch_embed.weight.add_(1.0)
+    with pytest.raises(ValueError, match="other backbone weights"):
+        validate(third)

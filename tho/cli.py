@@ -419,8 +419,6 @@ def _eval_one(args, verb: str, shared_gt=None, dm=None):
     """Evaluate ``args.ckpt``; returns the datamodule, for the next checkpoint of the command."""
     from .trainer import build_trainer
 
-    if dm is not None:
-        dm.attach_feature_cache(None)  # a cached backbone's features are reopened for this model
     cfg, dm, model, out = _load_for_eval(args, verb, dm)
     if verb == "test":
         _check_protocol_needs(cfg, model)

@@ -19,6 +19,7 @@ its own options and implements :meth:`THODataModule.read_split` (its reader: on-
 from __future__ import annotations
 
 import functools
+import weakref
 from typing import Any, Literal, Optional
 
 import lightning as L
@@ -76,6 +77,8 @@ class THODataModule(L.LightningDataModule):
         self._datasets: dict[str, ClipDataset] = {}
         self._categories: dict[str, ObjectCategory] = {}
         self._features: Optional[FeatureStore] = None
+        # the backbone ``setup`` opened ``_features`` for (weakly held; None: attached by hand)
+        self._features_for: Optional[weakref.ref] = None
         # fail at construction, not in a worker, on a mistyped prior node
         registry.validate("human_prior", cfg.human_prior, "data.human_prior")
 
@@ -152,26 +155,45 @@ class THODataModule(L.LightningDataModule):
 
     # ------------------------------------------------------------------ feature cache
     def attach_feature_cache(self, store: Optional[FeatureStore]) -> None:
-        """Let every dataset (made or to be made) carry the features of ``store`` (None: none)."""
+        """Let every dataset (made or to be made) carry the features of ``store`` (None: none).
+
+        A store attached by hand is kept by :meth:`setup`; one that ``setup`` opened belongs to the
+        backbone it was opened (and its weights checked) for, and is reopened for another model's."""
+        self._set_features(store, None)
+
+    def _set_features(self, store: Optional[FeatureStore], backbone: Optional[torch.nn.Module]) -> None:
         self._features = store
+        self._features_for = weakref.ref(backbone) if backbone is not None else None
         for dataset in self._datasets.values():
             dataset.features = store
 
-    def _open_feature_cache(self) -> FeatureStore:
+    def _trainer_model(self) -> tuple[Any, Optional[torch.nn.Module]]:
+        """The recipe and backbone of the Trainer's model (None, None without one)."""
         module = getattr(getattr(self, "trainer", None), "lightning_module", None)
         recipe, net = getattr(module, "cfg", None), getattr(module, "net", None)
-        if recipe is None or net is None:
+        return recipe, getattr(net, "backbone", None)
+
+    def _ensure_feature_cache(self) -> None:
+        """Open the cache for the backbone of the Trainer's model, unless the store attached is
+        already for it. Several models evaluated with one datamodule (``tho test --ckpt untrained
+        --ckpt best``) so never read features that another backbone's weights were checked for."""
+        recipe, backbone = self._trainer_model()
+        if self._features is not None:
+            owner = self._features_for() if self._features_for is not None else None
+            if self._features_for is None or backbone is None or owner is backbone:
+                return  # attached by hand, no model to check against, or already this backbone's
+        if recipe is None or backbone is None:
             raise ValueError(
                 "data.feature_cache.enabled needs the recipe and backbone of the model being trained: run "
                 "through `tho fit` (a Trainer with THOSystem), or call attach_feature_cache("
                 "tho.data.feature_cache.open_feature_cache(recipe, backbone)) before setup"
             )
-        return open_feature_cache(recipe, net.backbone)
+        self._set_features(open_feature_cache(recipe, backbone), backbone)
 
     # ------------------------------------------------------------------ Lightning hooks
     def setup(self, stage: Optional[str] = None) -> None:
-        if self.cfg.feature_cache.enabled and self._features is None:
-            self.attach_feature_cache(self._open_feature_cache())
+        if self.cfg.feature_cache.enabled:
+            self._ensure_feature_cache()
         if stage in (None, "fit"):
             self.dataset("train")
         if stage in (None, "fit", "validate"):
