@@ -38,6 +38,9 @@ data:
   # waits on a preempted thread) and the steps ran 18% slower (1.14 against 0.97 steps/s), with the
   # very same batches and losses (docs/results/diagnosis.md, section 9)
   num_workers: 0
+  # every training frame's crop and meshes stay in memory after their first epoch (~0.9 GB for the
+  # 43 training sequences): later epochs neither decode nor pose (docs/results/diagnosis.md, section 10)
+  memory_cache_mb: 1536
   pose_in_loader: true   # the loader poses the SMPL-H meshes (in the training process here)
   clip_len: 16
   object_tokens: 64

@@ -10,6 +10,7 @@ import roma
 import torch
 
 from tho.body_model import GENDERS, BodyModel
+from tho.data.body import pelvis_joints
 from tho.registry import build
 from tho.synth.body import model_file
 
@@ -84,6 +85,9 @@ def test_mesh_is_lbs_plus_transl_without_recentring(smplh: BodyModel) -> None:
     out = smplh(**p, gender=gender)
     J0 = smplh.rest_joints(p["betas"], gender)[..., 0, :]
     torch.testing.assert_close(out.joints[..., 0, :], J0 + p["transl"], atol=1e-5, rtol=0)
+    # the data side's pelvis (the crop's centre) takes that shortcut instead of skinning
+    pelvis = pelvis_joints(smplh, *(p[k][0].numpy() for k in ("global_orient", "body_pose", "betas", "transl")), "male")
+    torch.testing.assert_close(torch.from_numpy(pelvis), out.joints[0, :, 0], atol=1e-5, rtol=0)
     shifted = smplh(**{**p, "transl": p["transl"] + 1.0}, gender=gender)
     torch.testing.assert_close(shifted.vertices, out.vertices + 1.0, atol=1e-5, rtol=0)
     flat = smplh(**{**p, "hand_pose": None}, gender=gender)

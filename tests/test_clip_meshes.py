@@ -62,3 +62,58 @@ def test_pose_in_loader_is_the_recipes_switch(tiny_world):
     dm.setup("fit")
     item = dm.dataset("train")[(0, 0, 4)]
     assert not set(LOADER_MESHES) & set(item)
+
+
+def test_the_memory_cache_gives_the_same_clips_without_reading_or_posing_again(tiny_world, monkeypatch):
+    """``data.memory_cache_mb``: a clip whose frames were all seen comes from memory (no image read,
+    no body-model call), a clip half seen reads its other half only, meshes are posed per aligned
+    chunk of frames (so that they never depend on the clips drawn before), and every item equals
+    the uncached one (crops exactly; meshes posed in other batches to float rounding)."""
+    import cv2
+
+    from tho.data import dataset as dataset_mod
+
+    plain = build_datamodule(load_recipe(DEMO, [*tiny_overrides(tiny_world), "data.memory_cache_mb=0"])).dataset("train")
+    cached = build_datamodule(load_recipe(DEMO, [*tiny_overrides(tiny_world), "data.memory_cache_mb=64"])).dataset("train")
+    assert plain._memo is None and cached._memo is not None
+    n0, n1 = len(cached.records[0]), len(cached.records[1])
+    assert max(n0, n1) <= dataset_mod.MESH_CHUNK  # the tiny world's sequences: one chunk each
+
+    reads, posed = [], []
+    imread = cv2.imread
+    monkeypatch.setattr(dataset_mod.cv2, "imread", lambda path, *a: reads.append(path) or imread(path, *a))
+    meshes = type(cached)._meshes
+    monkeypatch.setattr(type(cached), "_meshes", lambda self, item, gt: posed.append(len(item["prior_transl"])) or meshes(self, item, gt))
+
+    def same(a: dict, b: dict) -> None:
+        assert set(a) == set(b)
+        for k in a:
+            if torch.is_tensor(a[k]) and a[k].is_floating_point():  # posed in other batches: last bits
+                torch.testing.assert_close(a[k], b[k], rtol=0, atol=1e-6, msg=k)
+            elif torch.is_tensor(a[k]):
+                assert torch.equal(a[k], b[k]), k  # crops and indices: exact
+            else:
+                assert a[k] == b[k], k
+
+    steps = [  # clip, image files read, frames posed (on the cached dataset)
+        ((0, 0, 6), 18, [n0]),  # 6 frames x 3 files; the whole chunk posed
+        ((0, 0, 6), 0, []),  # all from memory
+        ((0, 3, 6), 9, []),  # frames 3-5 known, 6-8 read; their meshes are in the chunk
+        ((1, 2, 4), 12, [n1]),
+    ]
+    for key, n_reads, n_posed in steps:
+        reference = plain[key]
+        reads.clear(), posed.clear()
+        same(cached[key], reference)
+        assert (len(reads), posed) == (n_reads, n_posed), key
+    # the budget is counted in the entries' real bytes: crops and boxes, chunks of meshes
+    real = sum(
+        sum(a.nbytes for a in v[:2]) if isinstance(v, tuple) else sum(t.numel() * t.element_size() for t in v.values())
+        for v in cached._memo.values()
+    )
+    assert cached._memo.currsize == real and any(isinstance(k[0], str) for k in cached._memo)
+
+    # the budget bounds it: room for a few crops (and no chunk of meshes) keeps a few crops
+    small = build_datamodule(load_recipe(DEMO, [*tiny_overrides(tiny_world), "data.memory_cache_mb=0.1"])).dataset("train")
+    same(small[(0, 0, 6)], plain[(0, 0, 6)])
+    assert 0 < len(small._memo) < 6 and small._memo.currsize <= small._memo.maxsize

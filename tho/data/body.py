@@ -26,18 +26,23 @@ def pelvis_joints(
     gender: str,
 ) -> np.ndarray:
     """Pelvis (joint 0) positions ``[T, 3]`` of SMPL parameters ``[T, 3, 3]``, ``[T, 21, 3, 3]``,
-    ``[T, 10]``, ``[T, 3]`` (float32 numpy)."""
-    g = torch.tensor([gender_index(gender)])
-    out = []
-    for s in range(0, len(transl), BODY_CHUNK):
-        part = [
-            torch.from_numpy(np.ascontiguousarray(x[s : s + BODY_CHUNK], dtype=np.float32))[None]
-            for x in (global_orient, body_pose, betas, transl)
-        ]
-        out.append(body_model(*part, g).joints[0, :, 0].float().numpy())
-    if not out:
+    ``[T, 10]``, ``[T, 3]`` (float32 numpy).
+
+    The root turns about the shaped rest pelvis ``J0`` (:mod:`tho.body_model`), so the posed pelvis
+    is ``J0(betas) + transl`` whatever the rotations: no skinning (11x faster than posing the mesh;
+    equal to its joint 0: ``tests/test_body_model.py``). The rotations are taken for the signature
+    of a posed joint and checked for length only."""
+    n = len(transl)
+    if len(global_orient) != n or len(body_pose) != n or len(betas) != n:
+        raise ValueError(f"pelvis_joints: {len(global_orient)}, {len(body_pose)}, {len(betas)}, {n} frames of "
+                         "global_orient, body_pose, betas, transl (expected one count)")
+    if n == 0:
         return np.zeros((0, 3), np.float32)
-    return np.concatenate(out).astype(np.float32)
+    out = []
+    for s in range(0, n, BODY_CHUNK):
+        b = torch.from_numpy(np.ascontiguousarray(betas[s : s + BODY_CHUNK], dtype=np.float32))
+        out.append(body_model.rest_joints(b, gender)[:, 0].float().numpy())
+    return (np.concatenate(out) + np.asarray(transl, np.float32)).astype(np.float32)
 
 
 @torch.no_grad()

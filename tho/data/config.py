@@ -55,6 +55,9 @@ class DataConfig:
       ``val_sequences`` of them spread evenly over the list (0 = all), each cut to its first
       ``val_max_frames`` frames (0 = whole); ``test_max_frames`` does the same for testing.
     - ``feature_cache``: read the frozen backbone's features from disk (:class:`FeatureCacheConfig`).
+    - ``memory_cache_mb``: the training loader keeps up to this many MB of decoded crops and posed
+      meshes in memory (per process: each loader worker has its own), so that later epochs neither
+      decode nor pose a frame again; least recently used first out; 0: off.
     """
 
     root: str = ""
@@ -75,3 +78,4 @@ class DataConfig:
     # body-model calls off the step; on a GPU posing there is cheaper than 82 KB per frame and
     # mesh through the worker pipe and the host-to-device copy (recipes/full.yaml: false)
     pose_in_loader: bool = True
+    memory_cache_mb: float = 0.0

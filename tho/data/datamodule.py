@@ -128,9 +128,12 @@ class THODataModule(L.LightningDataModule):
             return _head(_evenly(records, self.cfg.val_sequences), self.cfg.val_max_frames)
         return _head(records, self.cfg.test_max_frames)
 
-    def clip_dataset(self, records: list[SequenceRecord], *, clip_meshes: bool = False) -> ClipDataset:
+    def clip_dataset(
+        self, records: list[SequenceRecord], *, clip_meshes: bool = False, memory_cache_mb: float = 0
+    ) -> ClipDataset:
         """A :class:`ClipDataset` of ``records`` with this dataset's prior, crop and categories
-        (``clip_meshes``: items carry their prior and ground-truth meshes, see :mod:`.dataset`)."""
+        (``clip_meshes``: items carry their prior and ground-truth meshes; ``memory_cache_mb``: their
+        crops and meshes are kept in memory; see :mod:`.dataset`)."""
         return ClipDataset(
             records,
             categories={c: self.category(c) for c in sorted({r.category for r in records})},
@@ -140,6 +143,7 @@ class THODataModule(L.LightningDataModule):
             object_tokens=self.cfg.object_tokens,
             features=self._features,
             clip_meshes=clip_meshes,
+            memory_cache_mb=memory_cache_mb,
         )
 
     def dataset(self, stage: Literal["train", "val", "test"]) -> ClipDataset:
@@ -150,7 +154,9 @@ class THODataModule(L.LightningDataModule):
             # training clips are posed in the loader's workers; whole sequences (evaluation) are not
             # (their meshes would cross the worker pipe at 82 KB per frame each)
             pose = stage == "train" and self.cfg.pose_in_loader
-            self._datasets[stage] = self.clip_dataset(records, clip_meshes=pose)
+            # only training reads a frame again (every epoch): evaluation reads each frame once
+            memory = self.cfg.memory_cache_mb if stage == "train" else 0
+            self._datasets[stage] = self.clip_dataset(records, clip_meshes=pose, memory_cache_mb=memory)
         return self._datasets[stage]
 
     # ------------------------------------------------------------------ feature cache

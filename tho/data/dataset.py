@@ -18,6 +18,11 @@ the network -- the ground-truth body (``gt_verts_h``, ``gt_joints``) and the pri
 vertices, ``prior_joints``, ``prior_vertices``) -- posed here by the same (fp32) body model, so
 that the loader's workers compute them beside the training step instead of inside it
 (``tho bench train``: two of a step's three SMPL-H calls).
+
+``memory_cache_mb`` (``data.memory_cache_mb``, the training dataset's): each frame's decoded crop
+and the posed meshes of aligned chunks of frames are kept in a least-recently-used memory cache
+of that many MB, so that later epochs skip the decoding and the posing that make most of a CPU
+loader's time (``docs/results/diagnosis.md``, section 10).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import sys
 from collections import OrderedDict
 from typing import Any, Callable, Mapping, Optional, Union
 
+import cachetools
 import cv2
 import numpy as np
 import torch
@@ -43,6 +49,7 @@ from .record import SequenceRecord
 
 PRIOR_KEYS = {"global_orient": (3, 3), "body_pose": (21, 3, 3), "betas": (10,), "transl": (3,)}
 Key = Union[int, tuple[int, int, int]]
+MESH_CHUNK = 16  # frames posed together into the memory cache (aligned: frames [16 c, 16 c + 16))
 
 
 def check_prior(prior: Mapping[str, np.ndarray], record: SequenceRecord) -> dict[str, np.ndarray]:
@@ -88,6 +95,7 @@ class ClipDataset(torch.utils.data.Dataset):
         vertex_cache: int = 4,
         features: Optional[FeatureStore] = None,
         clip_meshes: bool = False,
+        memory_cache_mb: float = 0,
     ):
         missing = sorted({r.category for r in records} - set(categories))
         if missing:
@@ -104,6 +112,22 @@ class ClipDataset(torch.utils.data.Dataset):
         self._priors: dict[int, dict[str, np.ndarray]] = {}
         self._meshed: set[int] = set()  # sequences whose prior has a mesh
         self._vertices: OrderedDict[int, np.ndarray] = OrderedDict()
+        self.memory_cache_mb = memory_cache_mb
+        # (index, t) -> a frame's (crop [5, S, S], box [3], object mask not empty);
+        # ("meshes", index, chunk) -> {mesh key: [<= MESH_CHUNK, ...]} of a chunk of frames
+        self._memo: Optional[cachetools.LRUCache] = (
+            cachetools.LRUCache(maxsize=int(memory_cache_mb * 2**20), getsizeof=_nbytes) if memory_cache_mb > 0 else None
+        )
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        if self._memo is not None:  # each loader worker fills its own
+            state["_memo"] = cachetools.LRUCache(maxsize=self._memo.maxsize, getsizeof=_nbytes)
+        return state
+
+    def _remember(self, key: Any, value: Any) -> None:
+        if self._memo is not None and _nbytes(value) <= self._memo.maxsize:
+            self._memo[key] = value
 
     def __len__(self) -> int:
         return len(self.records)
@@ -186,12 +210,17 @@ class ClipDataset(torch.utils.data.Dataset):
 
         crops = np.empty((length, 5, size, size), dtype=np.uint8)
         boxes = np.empty((length, 3), dtype=np.float32)
-        seen_object = False
+        seen = np.empty(length, dtype=bool)  # the frame's object mask is not empty
+        memo = [self._memo.get((index, int(t))) if self._memo is not None else None for t in frames]
         for i, t in enumerate(frames):
+            if memo[i] is not None:
+                crops[i], boxes[i], seen[i] = memo[i][:3]
+                continue
             rgb, human, obj = self._read(record, t)
-            seen_object = seen_object or bool(obj.any())
+            seen[i] = obj.any()
             boxes[i] = crop_box(self.crop, prior["pelvis_2d"][t], human, obj, record.image_size)
             crops[i] = crop_frame(rgb, human, obj, boxes[i], size)
+        seen_object = bool(seen.any())
         if not seen_object and record.name not in _WARNED_EMPTY:  # once per sequence and process
             _WARNED_EMPTY.add(record.name)
             print(f"tho: warning: sequence {record.name}: every object mask of frames {record.frame_ids[start]}.."
@@ -215,20 +244,60 @@ class ClipDataset(torch.utils.data.Dataset):
             "category": record.category,
             "start": torch.tensor(start),
         }
-        for k in PRIOR_KEYS:
-            item[f"prior_{k}"] = torch.from_numpy(prior[k][frames])
+        item.update(self._parameters(record, prior, frames))
         if self.features is not None:
             ids = record.frame_ids[start : start + length]
             item["features"] = torch.from_numpy(self.features.read(record.name, ids))
+        if self.clip_meshes:
+            with_gt = record.gt is not None
+            if self._memo is None:
+                item.update(self._meshes(item, with_gt))
+            else:
+                item.update(self._chunked_meshes(index, prior, start, length, with_gt))
+        for i, m in enumerate(memo):
+            if m is None and self._memo is not None:  # copies: a view would keep the clip's arrays alive
+                self._remember((index, int(frames[i])), (crops[i].copy(), boxes[i].copy(), bool(seen[i])))
+        return item
+
+    def _chunked_meshes(
+        self, index: int, prior: dict[str, np.ndarray], start: int, length: int, with_gt: bool
+    ) -> dict[str, torch.Tensor]:
+        """:meth:`_meshes` of frames ``[start, start + length)``, from the memory cache's aligned
+        chunks of :data:`MESH_CHUNK` frames (a chunk missing is posed whole and kept).
+
+        A frame's mesh so depends only on its sequence and chunk, never on which clips were drawn
+        before or on what the cache held: a run resumed with an empty cache trains on the very
+        same numbers as the uninterrupted one (posing other batches of frames differs in the
+        last bits)."""
+        record = self.records[index]
+        parts = []
+        for c in range(start // MESH_CHUNK, (start + length - 1) // MESH_CHUNK + 1):
+            key = ("meshes", index, c)
+            chunk = self._memo.get(key)
+            if chunk is None:
+                frames = np.arange(c * MESH_CHUNK, min((c + 1) * MESH_CHUNK, len(record)))
+                params = self._parameters(record, prior, frames)
+                params["gender"] = torch.tensor(gender_index(record.gender))
+                chunk = self._meshes(params, with_gt)
+                self._remember(key, chunk)
+            lo = max(start - c * MESH_CHUNK, 0)
+            hi = min(start + length - c * MESH_CHUNK, MESH_CHUNK)
+            parts.append({k: v[lo:hi] for k, v in chunk.items()})
+        return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+
+    def _parameters(self, record: SequenceRecord, prior: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, torch.Tensor]:
+        """``prior_*`` (and ``prior_vertices`` when the prior has a mesh) and, with ground truth,
+        ``gt_*`` parameters of ``frames``."""
+        out = {f"prior_{k}": torch.from_numpy(prior[k][frames]) for k in PRIOR_KEYS}
         if prior.get("vertices") is not None:
-            item["prior_vertices"] = torch.from_numpy(prior["vertices"][frames])
+            out["prior_vertices"] = torch.from_numpy(prior["vertices"][frames])
         if record.gt is not None:
             gt = record.gt
             if gt.hand_pose is not None:
                 hand = gt.hand_pose[frames]
             else:  # flat hands
-                hand = np.broadcast_to(np.eye(3, dtype=np.float32), (length, 30, 3, 3))
-            item.update(
+                hand = np.broadcast_to(np.eye(3, dtype=np.float32), (len(frames), 30, 3, 3))
+            out.update(
                 gt_global_orient=torch.from_numpy(gt.global_orient[frames]),
                 gt_body_pose=torch.from_numpy(gt.body_pose[frames]),
                 gt_hand_pose=torch.from_numpy(np.ascontiguousarray(hand)),
@@ -237,9 +306,7 @@ class ClipDataset(torch.utils.data.Dataset):
                 gt_obj_R=torch.from_numpy(gt.obj_R[frames]),
                 gt_obj_T=torch.from_numpy(gt.obj_T[frames]),
             )
-        if self.clip_meshes:
-            item.update(self._meshes(item, record.gt is not None))
-        return item
+        return out
 
     @torch.no_grad()
     def _meshes(self, item: dict[str, Any], with_gt: bool) -> dict[str, torch.Tensor]:
@@ -255,3 +322,14 @@ class ClipDataset(torch.utils.data.Dataset):
             gt = self.body_model(*(item[f"gt_{k}"][None] for k in PRIOR_KEYS), g, hand_pose=item["gt_hand_pose"][None])
             out.update(gt_verts_h=gt.vertices[0], gt_joints=gt.joints[0])
         return out
+
+
+def _nbytes(value: Any) -> int:
+    """Bytes of the arrays and tensors in a memory-cache entry (nested tuples and dicts)."""
+    if isinstance(value, dict):
+        return sum(_nbytes(v) for v in value.values())
+    if isinstance(value, (tuple, list)):
+        return sum(_nbytes(v) for v in value)
+    if torch.is_tensor(value):
+        return value.numel() * value.element_size()
+    return int(getattr(value, "nbytes", 0))
