@@ -75,7 +75,7 @@ def test_the_memory_cache_gives_the_same_clips_without_reading_or_posing_again(t
 
     plain = build_datamodule(load_recipe(DEMO, [*tiny_overrides(tiny_world), "data.memory_cache_mb=0"])).dataset("train")
     cached = build_datamodule(load_recipe(DEMO, [*tiny_overrides(tiny_world), "data.memory_cache_mb=64"])).dataset("train")
-    assert plain._memo is None and cached._memo is not None
+    assert plain.memory_cache is None and cached.memory_cache is not None
     n0, n1 = len(cached.records[0]), len(cached.records[1])
     assert max(n0, n1) <= dataset_mod.MESH_CHUNK  # the tiny world's sequences: one chunk each
 
@@ -109,11 +109,11 @@ def test_the_memory_cache_gives_the_same_clips_without_reading_or_posing_again(t
     # the budget is counted in the entries' real bytes: crops and boxes, chunks of meshes
     real = sum(
         sum(a.nbytes for a in v[:2]) if isinstance(v, tuple) else sum(t.numel() * t.element_size() for t in v.values())
-        for v in cached._memo.values()
+        for v in cached.memory_cache.values()
     )
-    assert cached._memo.currsize == real and any(isinstance(k[0], str) for k in cached._memo)
+    assert cached.memory_cache.currsize == real and any(isinstance(k[0], str) for k in cached.memory_cache)
 
     # the budget bounds it: room for a few crops (and no chunk of meshes) keeps a few crops
     small = build_datamodule(load_recipe(DEMO, [*tiny_overrides(tiny_world), "data.memory_cache_mb=0.1"])).dataset("train")
     same(small[(0, 0, 6)], plain[(0, 0, 6)])
-    assert 0 < len(small._memo) < 6 and small._memo.currsize <= small._memo.maxsize
+    assert 0 < len(small.memory_cache) < 6 and small.memory_cache.currsize <= small.memory_cache.maxsize

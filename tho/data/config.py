@@ -57,7 +57,9 @@ class DataConfig:
     - ``feature_cache``: read the frozen backbone's features from disk (:class:`FeatureCacheConfig`).
     - ``memory_cache_mb``: the training loader keeps up to this many MB of decoded crops and posed
       meshes in memory (per process: each loader worker has its own), so that later epochs neither
-      decode nor pose a frame again; least recently used first out; 0: off.
+      decode nor pose a frame again; least recently used first out; 0: off. Size it to hold the
+      training split (``tools/bench_loader.py`` prints what it held): meshes are posed in whole
+      16-frame chunks, so a cache far smaller than the split poses up to twice a clip's frames.
     """
 
     root: str = ""

@@ -125,6 +125,11 @@ class ClipDataset(torch.utils.data.Dataset):
             state["_memo"] = cachetools.LRUCache(maxsize=self._memo.maxsize, getsizeof=_nbytes)
         return state
 
+    @property
+    def memory_cache(self) -> Optional[cachetools.LRUCache]:
+        """The memory cache (``len``: entries, ``currsize`` / ``maxsize``: bytes), None when off."""
+        return self._memo
+
     def _remember(self, key: Any, value: Any) -> None:
         if self._memo is not None and _nbytes(value) <= self._memo.maxsize:
             self._memo[key] = value
