@@ -86,7 +86,8 @@ def test_cache_hit_equals_the_computed_features(built):
 
 def test_the_key_follows_backbone_crop_prior_and_weights(world, tmp_path):
     base = fc.cache_key(recipe(world, tmp_path))
-    assert fc.cache_key(recipe(world, tmp_path, "data.batch_size=5", "data.num_workers=3")) == base
+    loader_only = ("data.batch_size=5", "data.num_workers=3", "data.memory_cache_mb=7", "data.pose_in_loader=false")
+    assert fc.cache_key(recipe(world, tmp_path, *loader_only)) == base
     assert fc.cache_key(recipe(world, tmp_path, "data.crop.min_side=32.0")) == base  # a default, spelled out
     changed = {
         "crop size": "data.crop.size=48",

@@ -63,6 +63,7 @@ LOADER_ONLY = (
     "test_max_frames",
     "feature_cache",
     "pose_in_loader",
+    "memory_cache_mb",
 )
 BUILD_HINT = "run `tho cache build RECIPE` first, or set data.feature_cache.enabled=false"
 
