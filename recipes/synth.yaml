@@ -28,8 +28,9 @@ data:
   feature_cache:
     enabled: true
   crop:
-    size: 96                   # not the demo's 128: with this frozen pretrained stand-in 128 gained nothing
-                               # (docs/results/diagnosis.md, section 9); the pretrained checkpoint is of 96
+    size: 128                  # the demo's; on one CPU, 2 seeds each, 128 beat 96 on all six figures (CD_o
+                               # 20.73 +- 0.16 against 22.63 +- 0.71; docs/results/benchmark.md, December 20).
+                               # The pretrained checkpoint is of this crop size (tho pretrain rebuilds it)
 
 model:
   backbone:                    # the demo's stand-in, wider and deeper, frozen and pretrained
@@ -47,7 +48,7 @@ optim:
   warmup_steps: 50
 
 trainer:
-  max_epochs: 18               # 576 steps: 13.4 CPU-minutes on one core (docs/results/benchmark.md)
+  max_epochs: 18               # 576 steps: 9.5-11 CPU-minutes on one core (docs/results/benchmark.md)
   check_val_every_n_epoch: 9
   log_every_n_steps: 10
   ckpt_every_n_steps: 200
