@@ -31,9 +31,10 @@ def time_epochs(recipe: str, overrides: list[str], epochs: int) -> tuple[list[fl
     for epoch in range(epochs):
         loader.batch_sampler.sampler.set_epoch(epoch)
         start = time.perf_counter()
-        for _ in loader:
-            pass
+        batches = sum(1 for _ in loader)  # the loader drawn to the end: only loading is timed
         times.append(time.perf_counter() - start)
+    if not batches:
+        raise SystemExit(f"{recipe}: the training loader yielded no batch (check data.train_clips_per_epoch, data.batch_size)")
     return times, dm.dataset("train")
 
 

@@ -112,7 +112,6 @@ class ClipDataset(torch.utils.data.Dataset):
         self._priors: dict[int, dict[str, np.ndarray]] = {}
         self._meshed: set[int] = set()  # sequences whose prior has a mesh
         self._vertices: OrderedDict[int, np.ndarray] = OrderedDict()
-        self.memory_cache_mb = memory_cache_mb
         # (index, t) -> a frame's (crop [5, S, S], box [3], object mask not empty);
         # ("meshes", index, chunk) -> {mesh key: [<= MESH_CHUNK, ...]} of a chunk of frames
         self._memo: Optional[cachetools.LRUCache] = (
