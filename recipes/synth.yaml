@@ -30,7 +30,8 @@ data:
   crop:
     size: 128                  # the demo's; on one CPU, 2 seeds each, 128 beat 96 on all six figures (CD_o
                                # 20.73 +- 0.16 against 22.63 +- 0.71; docs/results/benchmark.md, December 20).
-                               # The pretrained checkpoint is of this crop size (tho pretrain rebuilds it)
+                               # The pretrained checkpoint is of this crop size: `tho pretrain` refuses a
+                               # file of another one (`--force` rebuilds it in place)
 
 model:
   backbone:                    # the demo's stand-in, wider and deeper, frozen and pretrained

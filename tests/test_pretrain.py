@@ -83,6 +83,37 @@ def test_pretraining_is_deterministic_atomic_and_loads_frozen(tiny_world, tmp_pa
     assert a.stat().st_mtime_ns == mtime
 
 
+def test_an_existing_weights_file_of_other_settings_is_refused_not_reused(tiny_world, tmp_path, one_thread):
+    from tho.config import ConfigError
+    from tho.pretrain import pretrain_backbone
+
+    out = tmp_path / "w.pt"
+    pretrain_backbone(_pretrain_recipe(tiny_world, out))
+    mtime = out.stat().st_mtime_ns
+    other = _pretrain_recipe(tiny_world, out)
+    other.data.crop.size = 96  # a stand-in runs at any crop size: this file would load silently
+    with pytest.raises(ConfigError, match=r"data\.crop\.size: file 64, recipe 96.*--force"):
+        pretrain_backbone(other)
+    other = _pretrain_recipe(tiny_world, out)
+    other.pretrain.steps = 4
+    with pytest.raises(ConfigError, match=r"pretrain\.steps: file 3, recipe 4"):
+        pretrain_backbone(other)
+    assert out.stat().st_mtime_ns == mtime  # refused: the file is untouched
+    # what does not change the weights is not compared; --force rebuilds with the new settings
+    quiet = _pretrain_recipe(tiny_world, out)
+    quiet.pretrain.log_every = 2
+    pretrain_backbone(quiet)
+    assert out.stat().st_mtime_ns == mtime
+    other = _pretrain_recipe(tiny_world, out)
+    other.data.crop.size = 96
+    pretrain_backbone(other, force=True)
+    assert torch.load(out, weights_only=False)["data"]["crop"]["size"] == 96
+    pretrain_backbone(other)  # now current
+    (tmp_path / "junk.pt").write_bytes(b"junk")
+    with pytest.raises(ConfigError, match="junk.pt exists but is not a readable weights file"):
+        pretrain_backbone(_pretrain_recipe(tiny_world, tmp_path / "junk.pt"))
+
+
 def test_loading_refuses_missing_foreign_and_mismatched_files(tmp_path):
     from tho import registry
     from tho.pretrain.train import FORMAT, VERSION

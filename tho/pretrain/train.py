@@ -58,7 +58,7 @@ def pretrain_config(cfg: DictConfig) -> PretrainConfig:
 def output_path(cfg: DictConfig, pc: PretrainConfig) -> Path:
     out = pc.out or (cfg.model.backbone.get("checkpoint") or "")
     if not out:
-        raise ConfigError("tho pretrain: set model.backbone.checkpoint (or pretrain.out) to the weights file to write")
+        raise ConfigError("set model.backbone.checkpoint (or pretrain.out) to the weights file to write")
     return Path(str(out))
 
 
@@ -141,6 +141,55 @@ def _schedule(pc: PretrainConfig):
     return f
 
 
+# what a weights file's features depend on besides the backbone's architecture: the world it saw
+# (its generator options included) and the crop it saw it through (a stand-in runs at any crop
+# size, so a file of another crop would load silently)
+DATA_KEYS = ("name", "sequences", "frames", "world_seed", "width", "height", "world", "crop")
+# pretraining settings that do not change the weights
+_NEUTRAL = ("out", "log_every")
+
+
+def _settings(node: dict, pc: PretrainConfig, seed: int, data: dict) -> dict[str, Any]:
+    """The recipe values a weights file is the result of (stored in it; see :func:`_check_existing`)."""
+    return {
+        "backbone": {k: v for k, v in node.items() if k not in ("frozen", "checkpoint")},
+        "pretrain": dataclasses.asdict(pc),
+        "seed": seed,
+        "data": {k: data.get(k) for k in DATA_KEYS},
+    }
+
+
+def _differences(stored: Any, wanted: Any, path: str) -> list[str]:
+    if isinstance(stored, dict) and isinstance(wanted, dict):
+        out = []
+        for k in wanted:
+            if k in stored and not (path == "pretrain" and k in _NEUTRAL):
+                out += _differences(stored[k], wanted[k], f"{path}.{k}")
+        return out
+    return [] if stored == wanted else [f"{path}: file {stored!r}, recipe {wanted!r}"]
+
+
+def _check_existing(out: Path, settings: dict[str, Any]) -> None:
+    """Refuse to call ``out`` done when it was pretrained with other settings than the recipe's
+    (keys a file of an older THO did not store are not compared)."""
+    try:
+        payload = torch.load(out, map_location="cpu", weights_only=False)
+    except Exception as e:
+        raise ConfigError(f"{out} exists but is not a readable weights file ({type(e).__name__}); "
+                          "`--force` rebuilds it") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ConfigError(f"{out} exists and was not written by `tho pretrain`; move it away, "
+                          "or `--force` overwrites it")
+    diff = [d for key in ("backbone", "pretrain", "seed", "data") if key in payload
+            for d in _differences(payload[key], settings[key], key)]
+    if diff:
+        raise ConfigError(
+            f"{out} exists but was pretrained with other settings than this recipe's ("
+            + "; ".join(diff) + "). `--force` rebuilds it in place, or give this recipe its own file "
+            "(model.backbone.checkpoint=..., or another THO_DATA folder)"
+        )
+
+
 def _log(msg: str) -> None:
     print(f"[tho pretrain] {msg}", flush=True)
 
@@ -158,15 +207,17 @@ def pretrain_backbone(cfg: DictConfig, *, out: Optional[Path] = None, steps: Opt
         if steps < 1:
             raise ConfigError(f"--steps must be >= 1, got {steps}")
     out = Path(out) if out is not None else output_path(cfg, pc)
-    if out.exists() and not force:
-        _log(f"{out} exists; nothing to do (--force rebuilds it)")
-        return out
     node = OmegaConf.to_container(cfg.model.backbone, resolve=True)
     node = {**node, "frozen": False, "checkpoint": ""}  # trained here, from its initialisation
     data = OmegaConf.to_container(cfg.data, resolve=True)
     data.update(feature_cache={"enabled": False}, batch_size=pc.batch_size, clip_len=pc.clip_len,
                 train_clips_per_epoch=0)
     seed = int(cfg.get("seed", 0))
+    settings = _settings(node, pc, seed, data)
+    if out.exists() and not force:
+        _check_existing(out, settings)
+        _log(f"{out} exists, pretrained with these settings; nothing to do (--force rebuilds it)")
+        return out
     L.seed_everything(seed, workers=True, verbose=False)
     recipe = OmegaConf.create({**OmegaConf.to_container(cfg, resolve=True), "data": data})
     dm = build_datamodule(recipe)
@@ -206,16 +257,7 @@ def pretrain_backbone(cfg: DictConfig, *, out: Optional[Path] = None, steps: Opt
                 _log(f"step {step}/{pc.steps} " + " ".join(f"{k} {v:.4f}" for k, v in last.items())
                      + f" | {rate:.2f} it/s, ETA {eta:.0f} s")
         epoch += 1
-    payload = {
-        "format": FORMAT,
-        "version": VERSION,
-        "backbone": {k: v for k, v in node.items() if k not in ("frozen", "checkpoint")},
-        "state_dict": backbone.state_dict(),
-        "pretrain": dataclasses.asdict(pc),
-        "seed": seed,
-        "final": last,
-        "data": {k: data.get(k) for k in ("name", "sequences", "frames", "world_seed", "width", "height")},
-    }
+    payload = {"format": FORMAT, "version": VERSION, **settings, "state_dict": backbone.state_dict(), "final": last}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + f".tmp{os.getpid()}")
     torch.save(payload, tmp)
