@@ -35,7 +35,7 @@ data:
   height: 240
   batch_size: 4
   # No loader worker: on two cores a worker process contends with the step's two threads (OpenMP
-  # waits on a preempted thread) and the steps ran 18% slower (1.14 against 0.97 steps/s), with the
+  # waits on a preempted thread) and the steps ran 15% slower (0.97 against 1.14 steps/s), with the
   # very same batches and losses (docs/results/diagnosis.md, section 9)
   num_workers: 0
   # every training frame's crop and meshes stay in memory after their first epoch (~0.9 GB for the
