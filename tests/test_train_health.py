@@ -82,3 +82,16 @@ def test_sweep_tables_name_runs_worse_than_untrained_and_runs_with_a_spike(tmp_p
     (out / "b/seed=1/logs/metrics.csv").unlink()
     text = sw.collect(path, out)
     assert "Worse than the untrained" not in text and "Training instabilities" not in text
+
+
+def test_tho_fit_warns_when_its_history_has_a_spike(tmp_path, capsys):
+    from tho.cli import warn_loss_spikes
+
+    spiky = _steady(96)
+    spiky[50:70] = [0.7] * 20
+    _history(tmp_path / "run/logs/metrics.csv", spiky)
+    assert warn_loss_spikes(tmp_path / "run")
+    err = capsys.readouterr().err
+    assert "[tho] warning: training instability in" in err and "train/rot_h 0.7 at step 254" in err
+    _history(tmp_path / "calm/logs/metrics.csv", _steady(96))
+    assert not warn_loss_spikes(tmp_path / "calm") and capsys.readouterr().err == ""

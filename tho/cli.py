@@ -287,7 +287,22 @@ def cmd_fit(args) -> int:
 
             shutil.rmtree(ctx.run_dir, ignore_errors=True)
         raise
+    if runmod.env_rank() == 0:
+        warn_loss_spikes(ctx.run_dir)
     return 0
+
+
+def warn_loss_spikes(run_dir: Path) -> bool:
+    """Say on stderr when the run's training history has a loss spike (tho.train_health): its test
+    figures will not show that the run was unstable. True when it has one."""
+    from .train_health import loss_spikes
+
+    spikes = loss_spikes(Path(run_dir) / "logs" / "metrics.csv")
+    if spikes:
+        more = f" (and {len(spikes) - 1} more terms)" if len(spikes) > 1 else ""
+        print(f"[tho] warning: training instability in {run_dir}: {spikes[0].describe()}{more}; see "
+              "docs/results/diagnosis.md, section 11", file=sys.stderr)
+    return bool(spikes)
 
 
 def _load_for_eval(args, verb: str, dm=None):

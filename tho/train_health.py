@@ -11,9 +11,9 @@ A term spikes at a logged step when its value exceeds the median of the ``window
 before it by more than ``min_z`` robust standard deviations (1.4826 x the median absolute
 deviation) and by a factor of at least ``min_ratio``. The first ``window`` logged values are the
 reference only, so warm-up transients are not judged. On those 55 runs, with the defaults below,
-the five unstable runs are flagged (z = 311-320 on ``train/rot_h`` for three of them, 661 on
-``train/acc_h`` for one, and 26 on ``train/acc_o`` for the mildest, whose ``rot_h`` only doubled);
-the 50 others stay below z = 20 on every term.
+the five unstable runs are flagged, at their onset by z = 221-661 on ``train/rot_h`` or
+``train/acc_h`` for four of them and by 26 on ``train/acc_o`` for the mildest, whose ``rot_h``
+only doubled; the 50 others stay below z = 20 on every term.
 """
 
 from __future__ import annotations
@@ -58,14 +58,13 @@ def _series(path: Path) -> dict[str, list[tuple[int, float]]]:
 
 def loss_spikes(path: str | Path, *, window: int = WINDOW, min_z: float = MIN_Z,
                 min_ratio: float = MIN_RATIO) -> list[Spike]:
-    """The largest spike of each ``train/*`` term of ``path`` (a run's ``logs/metrics.csv``),
-    largest z first; ``[]`` when none, or when the file does not exist."""
+    """The first spike (its onset) of each ``train/*`` term of ``path`` (a run's
+    ``logs/metrics.csv``), largest z first; ``[]`` when none, or when the file does not exist."""
     path = Path(path)
     if not path.is_file():
         return []
     spikes = []
     for term, points in _series(path).items():
-        worst = None
         for i in range(window, len(points)):
             ref = [v for _, v in points[i - window:i]]
             med = statistics.median(ref)
@@ -74,8 +73,7 @@ def loss_spikes(path: str | Path, *, window: int = WINDOW, min_z: float = MIN_Z,
             if med <= 0 or value < min_ratio * med:
                 continue
             z = (value - med) / (1.4826 * mad) if mad > 0 else float("inf")
-            if z > min_z and (worst is None or z > worst.z):
-                worst = Spike(term, step, value, med, z)
-        if worst is not None:
-            spikes.append(worst)
+            if z > min_z:
+                spikes.append(Spike(term, step, value, med, z))
+                break
     return sorted(spikes, key=lambda s: -s.z)
