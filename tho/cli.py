@@ -295,12 +295,11 @@ def cmd_fit(args) -> int:
 def warn_loss_spikes(run_dir: Path) -> bool:
     """Say on stderr when the run's training history has a loss spike (tho.train_health): its test
     figures will not show that the run was unstable. True when it has one."""
-    from .train_health import loss_spikes
+    from .train_health import describe_spikes, run_loss_spikes
 
-    spikes = loss_spikes(Path(run_dir) / "logs" / "metrics.csv")
+    spikes = run_loss_spikes(run_dir)
     if spikes:
-        more = f" (and {len(spikes) - 1} more terms)" if len(spikes) > 1 else ""
-        print(f"[tho] warning: training instability in {run_dir}: {spikes[0].describe()}{more}; see "
+        print(f"[tho] warning: training instability in {run_dir}: {describe_spikes(spikes)}; see "
               "docs/results/diagnosis.md, section 11", file=sys.stderr)
     return bool(spikes)
 

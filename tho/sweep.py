@@ -60,7 +60,7 @@ import yaml
 
 from .config import ConfigError, yaml_load
 from .run import atomic_write_text
-from .train_health import loss_spikes
+from .train_health import describe_spikes, run_loss_spikes
 
 METRIC_LABELS = {"cd_h": "CD_h", "cd_o": "CD_o", "cd_c": "CD_c", "v2v": "V2V", "acc_h": "Acc_h", "acc_o": "Acc_o"}
 ALL_METRICS = list(METRIC_LABELS)
@@ -503,14 +503,16 @@ def collect(path: Path, out: Path, *, seeds: list[int] | None = None, sweep: Swe
         md.write(f" `{UNTRAINED}`: the network `{sweep.untrained}` starts from (`tho test --ckpt untrained`), "
                  f"{where}.")
     md.write("\n")
-    md.write(_warnings(runs, agg.get(UNTRAINED) if sweep.untrained else None, out))
+    # each trained run's training history, read once (tho.train_health)
+    spikes = {t.name: run_loss_spikes(out / t.name) for row, t, _ in runs if row != UNTRAINED}
+    md.write(_warnings(runs, agg.get(UNTRAINED) if sweep.untrained else None, spikes))
     text = md.getvalue()
     atomic_write_text(out / "ablation_table.md", text)
     metrics = list(dict.fromkeys([*ALL_METRICS, *(c for tab in sweep.tables for c in tab.get("columns", []))]))
     fields = ["table", "row", "n", *(f"{m}_{k}" for m in metrics for k in ("mean", "std", "n"))]
     atomic_write_text(out / "ablation_table.csv", _csv(fields, rows_csv))
     per_run = [{"row": row, "seed": "" if t.seed is None else t.seed, "dir": t.name, **s,
-                "loss_spike": "" if row == UNTRAINED else "; ".join(x.describe() for x in _spikes(out, t)[:1])}
+                "loss_spike": "" if row == UNTRAINED else describe_spikes(spikes[t.name])}
                for row, t, s in runs]
     atomic_write_text(out / "ablation_trials.csv", _csv(["row", "seed", "dir", *metrics, "loss_spike"], per_run))
     _bar_chart({row: agg[row] for row in order if have[row]}, out / "ablation_table.png")
@@ -530,11 +532,7 @@ def collect(path: Path, out: Path, *, seeds: list[int] | None = None, sweep: Swe
     return text
 
 
-def _spikes(out: Path, t: Trial) -> list:
-    return loss_spikes(out / t.name / "logs" / "metrics.csv")
-
-
-def _warnings(runs: list[tuple[str, Trial, dict]], untrained: dict[str, Stat] | None, out: Path) -> str:
+def _warnings(runs: list[tuple[str, Trial, dict]], untrained: dict[str, Stat] | None, spikes: dict[str, list]) -> str:
     """What a reader must not miss beside the means: trained runs worse than the untrained network
     on a metric, and runs whose training history has a loss spike (:mod:`tho.train_health`)."""
     worse, spiked = [], []
@@ -547,8 +545,8 @@ def _warnings(runs: list[tuple[str, Trial, dict]], untrained: dict[str, Stat] | 
                    for m in s if m in untrained and math.isfinite(float(s[m])) and float(s[m]) > untrained[m].mean]
             if bad:
                 worse.append(f"- {who}: " + ", ".join(bad))
-        if sp := _spikes(out, t):
-            spiked.append(f"- {who}: {sp[0].describe()}" + (f" (and {len(sp) - 1} more terms)" if len(sp) > 1 else ""))
+        if spikes[t.name]:
+            spiked.append(f"- {who}: {describe_spikes(spikes[t.name])}")
     text = ""
     if worse:
         text += "\n**Worse than the untrained network** (per run):\n\n" + "\n".join(worse) + "\n"

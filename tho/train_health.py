@@ -77,3 +77,15 @@ def loss_spikes(path: str | Path, *, window: int = WINDOW, min_z: float = MIN_Z,
                 spikes.append(Spike(term, step, value, med, z))
                 break
     return sorted(spikes, key=lambda s: -s.z)
+
+
+def run_loss_spikes(run_dir: str | Path) -> list[Spike]:
+    """:func:`loss_spikes` of a run directory's training history."""
+    return loss_spikes(Path(run_dir) / "logs" / "metrics.csv")
+
+
+def describe_spikes(spikes: list[Spike]) -> str:
+    """One line for a run's spikes: the largest, and how many other terms jumped ("" for none)."""
+    if not spikes:
+        return ""
+    return spikes[0].describe() + (f" (and {len(spikes) - 1} more terms)" if len(spikes) > 1 else "")

@@ -159,34 +159,45 @@ def _settings(node: dict, pc: PretrainConfig, seed: int, data: dict) -> dict[str
     }
 
 
-def _differences(stored: Any, wanted: Any, path: str) -> list[str]:
+def _differences(stored: Any, wanted: Any, path: str = "") -> list[tuple[str, Any, Any]]:
+    """(dotted key, file's value, recipe's value) where ``stored`` and ``wanted`` differ; keys the
+    file lacks (an older THO's) are not compared."""
     if isinstance(stored, dict) and isinstance(wanted, dict):
         out = []
         for k in wanted:
             if k in stored and not (path == "pretrain" and k in _NEUTRAL):
-                out += _differences(stored[k], wanted[k], f"{path}.{k}")
+                out += _differences(stored[k], wanted[k], f"{path}.{k}" if path else k)
         return out
-    return [] if stored == wanted else [f"{path}: file {stored!r}, recipe {wanted!r}"]
+    return [] if stored == wanted else [(path, stored, wanted)]
+
+
+def _read_weights_file(p: Path, what: str) -> dict:
+    """The payload of a :func:`pretrain_backbone` file; ValueError naming ``what`` and ``p`` when it
+    is unreadable or foreign."""
+    try:
+        payload = torch.load(p, map_location="cpu", weights_only=False)
+    except Exception as e:  # truncated or foreign file
+        raise ValueError(f"{what}: {p} is not a readable weights file ({type(e).__name__}: {e}); rebuild it "
+                         "with `tho pretrain RECIPE --force`") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"{what}: {p} was not written by `tho pretrain` (no {FORMAT!r} header)")
+    return payload
 
 
 def _check_existing(out: Path, settings: dict[str, Any]) -> None:
     """Refuse to call ``out`` done when it was pretrained with other settings than the recipe's
     (keys a file of an older THO did not store are not compared)."""
     try:
-        payload = torch.load(out, map_location="cpu", weights_only=False)
-    except Exception as e:
-        raise ConfigError(f"{out} exists but is not a readable weights file ({type(e).__name__}); "
-                          "`--force` rebuilds it") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ConfigError(f"{out} exists and was not written by `tho pretrain`; move it away, "
-                          "or `--force` overwrites it")
-    diff = [d for key in ("backbone", "pretrain", "seed", "data") if key in payload
-            for d in _differences(payload[key], settings[key], key)]
+        payload = _read_weights_file(out, "tho pretrain")
+    except ValueError as e:
+        raise ConfigError(f"{out} exists but is not a readable weights file of `tho pretrain` ({e}); move it "
+                          "away, or `--force` overwrites it") from None
+    diff = _differences({k: payload[k] for k in settings if k in payload}, settings)
     if diff:
         raise ConfigError(
             f"{out} exists but was pretrained with other settings than this recipe's ("
-            + "; ".join(diff) + "). `--force` rebuilds it in place, or give this recipe its own file "
-            "(model.backbone.checkpoint=..., or another THO_DATA folder)"
+            + "; ".join(f"{k}: file {a!r}, recipe {b!r}" for k, a, b in diff) + "). `--force` rebuilds it "
+            "in place, or give this recipe its own file (model.backbone.checkpoint=..., or another THO_DATA folder)"
         )
 
 
@@ -275,20 +286,14 @@ def load_pretrained(path: str | os.PathLike, arch: dict[str, Any], module: nn.Mo
             f"{what}: weights file {p} not found; build it with `tho pretrain RECIPE` (it writes "
             "model.backbone.checkpoint), or set model.backbone.checkpoint='' for a randomly initialised backbone"
         )
-    try:
-        payload = torch.load(p, map_location="cpu", weights_only=False)
-    except Exception as e:  # truncated or foreign file
-        raise ValueError(f"{what}: {p} is not a readable weights file ({type(e).__name__}: {e}); rebuild it "
-                         "with `tho pretrain RECIPE --force`") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"{what}: {p} was not written by `tho pretrain` (no {FORMAT!r} header)")
+    payload = _read_weights_file(p, what)
     if payload.get("version") != VERSION:
         raise ValueError(f"{what}: {p} has format version {payload.get('version')}, this THO reads {VERSION}; "
                          "rebuild it with `tho pretrain RECIPE --force`")
     stored = payload["backbone"]
-    diff = {k: (stored.get(k), v) for k, v in arch.items() if k in stored and stored.get(k) != v}
+    diff = _differences(stored, arch)
     if stored.get("name") != arch.get("name", stored.get("name")) or diff:
-        detail = ", ".join(f"{k}: file {a!r} vs recipe {b!r}" for k, (a, b) in diff.items())
+        detail = ", ".join(f"{k}: file {a!r} vs recipe {b!r}" for k, a, b in diff)
         raise ValueError(f"{what}: {p} holds another architecture ({detail}); rebuild it with "
                          "`tho pretrain RECIPE --force`")
     try:
