@@ -81,6 +81,8 @@ RECIPE_VALUES = [
     ("model.temporal.window=64", "model.temporal.window=64 is longer than data.clip_len=8"),
     ("data.val_sequences=-1", "data.val_sequences=-1: expected a value >= 0"),
     ("model.temporal.windw=4", "model.temporal.windw"),
+    ("optim.lr_scale.human_head=0", "optim.lr_scale.human_head=0: expected a factor of optim.lr > 0"),
+    ("optim.lr_scale.humna_head=0.1", "optim.lr_scale.humna_head names no parameter of the network. Did you mean 'human_head'?"),
 ]
 
 

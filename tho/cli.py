@@ -261,6 +261,7 @@ def cmd_fit(args) -> int:
     from .trainer import build_trainer
 
     from .errors import user_error_types
+    from .param_groups import parameter_groups
     from .preflight import check_ranks, check_state_dict, read_checkpoint
 
     ctx = runmod.prepare(args.target, args.overrides, "fit", write=False)
@@ -269,6 +270,7 @@ def cmd_fit(args) -> int:
         runmod.check_fit_target(ctx, ckpt, overwrite=args.overwrite)  # never replaces a run silently
     dm, model = _fresh(ctx.cfg, ctx.source)
     check_ranks(ctx.cfg, dm, ("val",))  # before the launcher starts the other processes
+    parameter_groups(model.net, model.optim_cfg.lr, model.optim_cfg.lr_scale)  # a bad optim.lr_scale key, as early
     resume_step = None
     if ckpt is not None:
         state = read_checkpoint(ckpt)

@@ -53,6 +53,9 @@ def check_optim(optim: Mapping) -> None:
     betas = optim.get("betas")
     if betas is not None and (len(betas) != 2 or not all(isinstance(b, (int, float)) and 0 <= b < 1 for b in betas)):
         raise _bad("optim.betas", list(betas), "two numbers in [0, 1), e.g. [0.9, 0.999]")
+    for part, factor in (optim.get("lr_scale") or {}).items():  # which parts exist: tho.param_groups, at fit
+        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not factor > 0:
+            raise _bad(f"optim.lr_scale.{part}", factor, "a factor of optim.lr > 0", f"e.g. optim.lr_scale.{part}=0.1")
 
 
 def check_model(model: Mapping, clip_len: int | None) -> None:

@@ -1,0 +1,59 @@
+"""Per-part learning rates: ``optim.lr_scale`` -> the optimiser's parameter groups.
+
+``optim.lr_scale`` maps a part of the network, named by its parameter-name prefix in THONet
+(``human_head``, ``object_head``, ``temporal``, ``encoder.object_init``, ...), to a factor of
+``optim.lr``. A parameter takes the factor of the longest prefix that names it (a prefix matches
+whole dotted components: ``head`` does not match ``human_head``); every other parameter keeps
+``optim.lr``. Weight decay is AdamW's decoupled one, so it scales with the group's rate, and the
+schedule (warm-up, cosine) multiplies every group alike, so the ratios hold at every step.
+
+Why: with Adam every parameter moves by about the learning rate per step, whatever its gradient's
+size. The human head corrects a prior that is already close, from a token that varies little
+(docs/results/diagnosis.md, sections 2 and 11), so at the demo's rate (10x the paper's) its steps
+can outgrow its signal; a lower rate for that head alone is the usual remedy (detectron2's and
+mmengine's per-module multipliers, timm's layer decay). Hand-written: Lightning and torch take
+parameter groups but build none from names.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping
+
+from torch import nn
+
+from .config_coercion import ConfigError, suggest
+
+
+def _matches(name: str, prefix: str) -> bool:
+    return name == prefix or name.startswith(prefix + ".")
+
+
+def parameter_groups(net: nn.Module, lr: float, lr_scale: Mapping[str, float], *,
+                     path: str = "optim.lr_scale") -> list[dict[str, Any]]:
+    """The trainable parameters of ``net`` as AdamW groups ``{"params", "lr", "name"}``: one per
+    factor of ``lr_scale`` that names some parameter, and one (``"name": ""``) for the rest.
+
+    Raises :class:`ConfigError` for a prefix that names no trainable parameter (a typo, or a
+    frozen part such as a frozen backbone), listing the network's top-level parts."""
+    named = [(n, p) for n, p in net.named_parameters() if p.requires_grad]
+    for prefix, factor in lr_scale.items():
+        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not factor > 0:
+            raise ConfigError(f"{path}.{prefix} must be a positive number (a factor of optim.lr), got {factor!r}")
+        if not any(_matches(n, prefix) for n, _ in named):
+            tops = sorted({n.split(".")[0] for n, _ in named})
+            frozen = any(_matches(n, prefix) for n, p in net.named_parameters())
+            why = "only frozen parameters (they are not trained)" if frozen else "no parameter of the network"
+            raise ConfigError(
+                f"{path}.{prefix} names {why}.{suggest(prefix, tops)} Its trainable top-level parts: "
+                f"{', '.join(tops)} (a key may go deeper, e.g. 'encoder.object_init')."
+            )
+    groups: dict[str, list[nn.Parameter]] = {}
+    for name, p in named:
+        hits = [k for k in lr_scale if _matches(name, k)]
+        groups.setdefault(max(hits, key=len) if hits else "", []).append(p)
+    return [{"params": ps, "lr": lr * float(lr_scale[k]) if k else lr, "name": k} for k, ps in _ordered(groups)]
+
+
+def _ordered(groups: Mapping[str, list[nn.Parameter]]) -> Iterable[tuple[str, list[nn.Parameter]]]:
+    # the default group first: a recipe without lr_scale builds the very optimiser it always did
+    return sorted(groups.items(), key=lambda kv: (kv[0] != "", kv[0]))
