@@ -10,7 +10,7 @@ schedule (warm-up, cosine) multiplies every group alike, so the ratios hold at e
 Why: with Adam every parameter moves by about the learning rate per step, whatever its gradient's
 size. The human head corrects a prior that is already close, from a token that varies little
 (docs/results/diagnosis.md, sections 2 and 11), so at the demo's rate (10x the paper's) its steps
-can outgrow its signal; a lower rate for that head alone is the usual remedy (detectron2's and
+can outgrow its signal (a clip-wide jump in 1 of 21 sweep runs, gone at lr/10: section 12); a lower rate for that head alone is the usual remedy (detectron2's and
 mmengine's per-module multipliers, timm's layer decay). Hand-written: Lightning and torch take
 parameter groups but build none from names.
 """
