@@ -63,8 +63,8 @@ def test_without_lr_scale_the_optimiser_has_one_group_as_before():
         ({"humna_head": 0.1}, "optim.lr_scale.humna_head names no parameter of the network. Did you mean 'human_head'?"),
         ({"human": 0.1}, "optim.lr_scale.human names no parameter"),  # whole components: not human_head
         ({"backbone": 0.1}, "optim.lr_scale.backbone names only frozen parameters"),
-        ({"human_head": 0}, "optim.lr_scale.human_head must be a positive number"),
-        ({"human_head": True}, "optim.lr_scale.human_head must be a positive number"),
+        ({"human_head": 0}, "optim.lr_scale.human_head=0: expected a factor of optim.lr > 0"),
+        ({"human_head": True}, "optim.lr_scale.human_head=True: expected a factor of optim.lr > 0"),
     ],
 )
 def test_a_bad_lr_scale_names_its_key_and_the_valid_parts(scale, message):

@@ -270,7 +270,7 @@ def cmd_fit(args) -> int:
         runmod.check_fit_target(ctx, ckpt, overwrite=args.overwrite)  # never replaces a run silently
     dm, model = _fresh(ctx.cfg, ctx.source)
     check_ranks(ctx.cfg, dm, ("val",))  # before the launcher starts the other processes
-    parameter_groups(model.net, model.optim_cfg.lr, model.optim_cfg.lr_scale)  # a bad optim.lr_scale key, as early
+    parameter_groups(model.net, model.optim_cfg.lr, model.optim_cfg.lr_scale)  # optim.lr_scale's parts exist: before any process
     resume_step = None
     if ckpt is not None:
         state = read_checkpoint(ckpt)

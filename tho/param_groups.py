@@ -10,50 +10,62 @@ schedule (warm-up, cosine) multiplies every group alike, so the ratios hold at e
 Why: with Adam every parameter moves by about the learning rate per step, whatever its gradient's
 size. The human head corrects a prior that is already close, from a token that varies little
 (docs/results/diagnosis.md, sections 2 and 11), so at the demo's rate (10x the paper's) its steps
-can outgrow its signal (a clip-wide jump in 1 of 21 sweep runs, gone at lr/10: section 12); a lower rate for that head alone is the usual remedy (detectron2's and
-mmengine's per-module multipliers, timm's layer decay). Hand-written: Lightning and torch take
-parameter groups but build none from names.
+can outgrow its signal (a clip-wide jump in 1 of 21 sweep runs, gone at lr/10: section 12). A
+lower rate for that head alone is the usual remedy (detectron2's and mmengine's per-module
+multipliers, timm's layer decay). Hand-written: Lightning and torch take parameter groups but
+build none from names.
+
+:func:`adamw` is the one optimiser of a recipe's ``optim:`` section: ``tho fit`` (with its
+schedule, :meth:`tho.system.THOSystem.configure_optimizers`) and ``tho bench train`` build it.
 """
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
+import torch
 from torch import nn
 
 from .config_coercion import ConfigError, suggest
+from .recipe_checks import check_lr_scale
+
+if TYPE_CHECKING:
+    from .config import OptimConfig
+
+KEY = "optim.lr_scale"
 
 
 def _matches(name: str, prefix: str) -> bool:
     return name == prefix or name.startswith(prefix + ".")
 
 
-def parameter_groups(net: nn.Module, lr: float, lr_scale: Mapping[str, float], *,
-                     path: str = "optim.lr_scale") -> list[dict[str, Any]]:
-    """The trainable parameters of ``net`` as AdamW groups ``{"params", "lr", "name"}``: one per
-    factor of ``lr_scale`` that names some parameter, and one (``"name": ""``) for the rest.
+def parameter_groups(net: nn.Module, lr: float, lr_scale: Mapping[str, float]) -> list[dict[str, Any]]:
+    """The trainable parameters of ``net`` as AdamW groups ``{"params", "lr", "name"}``: the rest
+    (``"name": ""``, ``lr``) first, then one per factor of ``lr_scale``.
 
-    Raises :class:`ConfigError` for a prefix that names no trainable parameter (a typo, or a
-    frozen part such as a frozen backbone), listing the network's top-level parts."""
+    Raises :class:`ConfigError` for a factor that is not > 0, and for a prefix that names no
+    trainable parameter (a typo, or a frozen part such as a frozen backbone), listing the
+    network's top-level parts."""
+    check_lr_scale(lr_scale)
     named = [(n, p) for n, p in net.named_parameters() if p.requires_grad]
-    for prefix, factor in lr_scale.items():
-        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not factor > 0:
-            raise ConfigError(f"{path}.{prefix} must be a positive number (a factor of optim.lr), got {factor!r}")
+    for prefix in lr_scale:
         if not any(_matches(n, prefix) for n, _ in named):
             tops = sorted({n.split(".")[0] for n, _ in named})
-            frozen = any(_matches(n, prefix) for n, p in net.named_parameters())
+            frozen = any(_matches(n, prefix) for n, _ in net.named_parameters())
             why = "only frozen parameters (they are not trained)" if frozen else "no parameter of the network"
             raise ConfigError(
-                f"{path}.{prefix} names {why}.{suggest(prefix, tops)} Its trainable top-level parts: "
+                f"{KEY}.{prefix} names {why}.{suggest(prefix, tops)} Its trainable top-level parts: "
                 f"{', '.join(tops)} (a key may go deeper, e.g. 'encoder.object_init')."
             )
-    groups: dict[str, list[nn.Parameter]] = {}
+    # the default group first: a recipe without lr_scale builds the very optimiser it always did
+    groups: dict[str, list[nn.Parameter]] = {"": []}
     for name, p in named:
         hits = [k for k in lr_scale if _matches(name, k)]
         groups.setdefault(max(hits, key=len) if hits else "", []).append(p)
-    return [{"params": ps, "lr": lr * float(lr_scale[k]) if k else lr, "name": k} for k, ps in _ordered(groups)]
+    return [{"params": ps, "lr": lr * float(lr_scale[k]) if k else lr, "name": k} for k, ps in groups.items() if ps]
 
 
-def _ordered(groups: Mapping[str, list[nn.Parameter]]) -> Iterable[tuple[str, list[nn.Parameter]]]:
-    # the default group first: a recipe without lr_scale builds the very optimiser it always did
-    return sorted(groups.items(), key=lambda kv: (kv[0] != "", kv[0]))
+def adamw(net: nn.Module, o: "OptimConfig") -> torch.optim.AdamW:
+    """AdamW over ``net``'s trainable parameters as ``optim:`` says (rates per part included)."""
+    return torch.optim.AdamW(parameter_groups(net, o.lr, o.lr_scale), lr=o.lr, weight_decay=o.weight_decay,
+                             betas=tuple(o.betas))

@@ -53,7 +53,12 @@ def check_optim(optim: Mapping) -> None:
     betas = optim.get("betas")
     if betas is not None and (len(betas) != 2 or not all(isinstance(b, (int, float)) and 0 <= b < 1 for b in betas)):
         raise _bad("optim.betas", list(betas), "two numbers in [0, 1), e.g. [0.9, 0.999]")
-    for part, factor in (optim.get("lr_scale") or {}).items():  # which parts exist: tho.param_groups, at fit
+    check_lr_scale(optim.get("lr_scale") or {})
+
+
+def check_lr_scale(lr_scale: Mapping) -> None:
+    """Every factor of ``optim.lr_scale`` a number > 0 (which parts exist: tho.param_groups, at fit)."""
+    for part, factor in lr_scale.items():
         if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not factor > 0:
             raise _bad(f"optim.lr_scale.{part}", factor, "a factor of optim.lr > 0", f"e.g. optim.lr_scale.{part}=0.1")
 

@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from . import registry
 from .config import OptimConfig, from_container, section
-from .param_groups import parameter_groups
+from .param_groups import adamw
 from .geometry import apply_rigid
 from .body_model import gender_index
 from .losses import LossConfig, mesh_edges, tho_loss
@@ -212,8 +212,7 @@ class THOSystem(L.LightningModule):
     # ------------------------------------------------------------------ optimisation
     def configure_optimizers(self):
         o = self.optim_cfg
-        groups = parameter_groups(self.net, o.lr, o.lr_scale)
-        opt = torch.optim.AdamW(groups, lr=o.lr, weight_decay=o.weight_decay, betas=tuple(o.betas))
+        opt = adamw(self.net, o)
         total = max(int(self.trainer.estimated_stepping_batches), 1)
         warm = o.warmup_steps
         floor = o.lr_min / o.lr

@@ -205,7 +205,7 @@ def bench_train(config: str, precision: str, steps: int, overrides: list[str], *
     """All figures of one (configuration, precision) in this process; see the module docstring."""
     import torch
 
-    from tho.param_groups import parameter_groups
+    from tho.param_groups import adamw
 
     device = resolve_device(device)
     torch.manual_seed(seed)
@@ -215,9 +215,7 @@ def bench_train(config: str, precision: str, steps: int, overrides: list[str], *
     system = build_system(recipe, config)
     system.log = lambda *a, **k: None  # no Trainer: training_step's logging is a no-op
     system.to(device).train()
-    o = system.optim_cfg  # configure_optimizers' AdamW (its schedule needs a Trainer and costs nothing)
-    optimizer = torch.optim.AdamW(parameter_groups(system.net, o.lr, o.lr_scale), lr=o.lr,
-                                  weight_decay=o.weight_decay, betas=tuple(o.betas))
+    optimizer = adamw(system.net, system.optim_cfg)  # configure_optimizers' (its schedule needs a Trainer and costs nothing)
     cached = [_to(b, device) for b in itertools.islice(stream, min(steps, 4))]  # replayed: data excluded
     frames = float(sum(b["mask"].sum() for b in cached) / len(cached))
     _step(system, optimizer, cached[0], precision, 0)  # warm-up: allocator, oneDNN primitives
