@@ -9,7 +9,6 @@ and how to fix it (docs/ARCHITECTURE.md, "Errors and warnings").
 
 from __future__ import annotations
 
-import os
 from typing import Any, Mapping
 
 from .registry import ConfigError

@@ -1,0 +1,185 @@
+"""Ridge probes: can the network's inputs see the human prior's error at all?
+
+The human head corrects the prior (GVHMR, or the synthetic world's oracle = ground truth + smooth
+noise) from one token per frame. If even a linear read-out of *all* the frozen features cannot
+predict the prior's error on held-out frames, no head trained on them will learn the correction,
+however long it trains. This script fits ridge regressions from several views of a frame to the
+prior's error and reports, on the test split, how much of the error each one removes:
+
+- ``f^g``: the global context (prior pelvis, crop box), the paper's only global cue;
+- ``joints pooled``: the mean of the features sampled at the prior's projected joints (what the
+  token's joint branch sees, before its MLP);
+- ``joints concat``: the same samples side by side (joint identity kept);
+- ``joints concat + xyz``: with the joints' positions relative to the pelvis;
+- ``feature map``: the whole frozen feature map (dual ridge), an upper bound for linear read-outs.
+
+Targets (cm): the pelvis error along the camera ray (the depth error), across the ray, and the
+root-relative joint positions (mean per-joint error after the correction). Each probe is also
+smoothed over time per test sequence (Gaussian, ``--sigma`` frames), since the prior's error is
+temporally correlated and TIAT could average over frames. Lambda is chosen on the test split
+from a small grid, so the figures are optimistic: an upper bound of what a linear read-out gets.
+
+    python tools/analysis/human_probe.py RECIPE [--epochs N] [--sigma S] [k=v ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import torch
+
+LAMBDAS = (1e-1, 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6)
+
+
+def collect(model, loader, epochs: int = 1) -> dict[str, torch.Tensor]:
+    from tho.model.encoder import sample_features
+
+    net = model.net
+    stride = net.backbone.stride
+    n_j = net.cfg.n_joint_tokens
+    out: dict[str, list[torch.Tensor]] = {k: [] for k in ("fg", "pooled", "concat", "xyz", "map", "depth", "lateral", "rel", "seq")}
+    seq_id = 0
+    with torch.no_grad():
+        for _ in range(epochs):
+            for batch in loader:
+                prior = net.prior_geometry(batch)
+                B, T = batch["mask"].shape
+                m = batch["mask"].reshape(-1)
+                flat = lambda x: x.reshape(B * T, *x.shape[2:])[m]  # noqa: E731
+                feats = flat(batch["features"]).float()
+                joints = flat(prior["joints"][:, :, :n_j])
+                gt_joints = batch.get("gt_joints")
+                if gt_joints is None:  # test batches carry parameters only: pose them
+                    gt_joints = net.body_model(batch["gt_global_orient"], batch["gt_body_pose"], batch["gt_betas"],
+                                               batch["gt_transl"], batch["gender"]).joints
+                gt = flat(gt_joints[:, :, :n_j]).to(joints.dtype)
+                K = flat(batch["K_crop"])
+                W, H = batch["image_size"][:, 0:1], batch["image_size"][:, 1:2]
+                scale = torch.cat([W, H, torch.maximum(W, H)], 1)[:, None].expand(B, T, 3)
+                fg = torch.cat([flat(prior["joints"][:, :, 0]), flat(batch["box"] / scale)], 1)
+                samples = sample_features(feats, K, joints, stride)  # [N, J, C]
+                p = joints[:, 0]
+                ray = p / p.norm(dim=1, keepdim=True)
+                err = gt[:, 0] - p
+                depth = (err * ray).sum(1, keepdim=True)
+                out["fg"].append(fg)
+                out["pooled"].append(samples.mean(1))
+                out["concat"].append(samples.flatten(1))
+                out["xyz"].append((joints - p[:, None]).flatten(1))
+                out["map"].append(feats.flatten(1))
+                out["depth"].append(depth)
+                out["lateral"].append(err - depth * ray)
+                out["rel"].append(((gt - gt[:, :1]) - (joints - joints[:, :1])).flatten(1))
+                seq = torch.arange(B)[:, None].expand(B, T).reshape(-1)[m] + seq_id
+                out["seq"].append(seq)
+                seq_id += B
+    return {k: torch.cat(v).double() if k != "seq" else torch.cat(v) for k, v in out.items()}
+
+
+def _standardise(X: torch.Tensor, Xt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    mu, sd = X.mean(0), X.std(0) + 1e-6
+    return (X - mu) / sd, (Xt - mu) / sd
+
+
+def ridge(X: torch.Tensor, Y: torch.Tensor, Xt: torch.Tensor, lam: float) -> torch.Tensor:
+    """Test predictions of a ridge regression with intercept (primal or dual, whichever is smaller)."""
+    return ridge_path(X, Y, Xt, (lam,))[0]
+
+
+def ridge_path(X: torch.Tensor, Y: torch.Tensor, Xt: torch.Tensor, lams) -> list[torch.Tensor]:
+    """:func:`ridge` for each of ``lams``, with the Gram matrix formed once (the feature map view
+    has ~30k columns: the dual form, ``Xt X^T (X X^T + lam I)^-1 Y``)."""
+    X, Xt = _standardise(X, Xt)
+    y0 = Y.mean(0)
+    Yc = Y - y0
+    if X.shape[1] <= X.shape[0]:
+        G, rhs = X.T @ X, X.T @ Yc
+        eye = torch.eye(G.shape[0], dtype=X.dtype)
+        return [Xt @ torch.linalg.solve(G + lam * eye, rhs) + y0 for lam in lams]
+    K, Kt = X @ X.T, Xt @ X.T
+    eye = torch.eye(K.shape[0], dtype=X.dtype)
+    return [Kt @ torch.linalg.solve(K + lam * eye, Yc) + y0 for lam in lams]
+
+
+def smooth(pred: torch.Tensor, seq: torch.Tensor, sigma: float) -> torch.Tensor:
+    """``pred [N, k]`` smoothed over time within each sequence (frames in order), Gaussian ``sigma``."""
+    if sigma <= 0:
+        return pred
+    r = int(math.ceil(3 * sigma))
+    kernel = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=pred.dtype) / sigma) ** 2)
+    out = torch.empty_like(pred)
+    for s in seq.unique():
+        idx = (seq == s).nonzero().squeeze(1)
+        x = pred[idx].T[:, None]  # [k, 1, n]
+        num = torch.nn.functional.conv1d(torch.nn.functional.pad(x, (r, r)), kernel.view(1, 1, -1))
+        den = torch.nn.functional.conv1d(torch.nn.functional.pad(torch.ones_like(x[:1]), (r, r)), kernel.view(1, 1, -1))
+        out[idx] = (num / den)[:, 0].T
+    return out
+
+
+def residual(Y: torch.Tensor, P: torch.Tensor, kind: str) -> float:
+    """Mean error (cm) left after subtracting ``P`` from the prior's error ``Y``."""
+    d = Y - P
+    if kind == "rel":
+        return 100 * d.reshape(len(d), -1, 3).norm(dim=-1).mean().item()
+    return 100 * d.norm(dim=1).mean().item()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("recipe")
+    ap.add_argument("overrides", nargs="*")
+    ap.add_argument("--epochs", type=int, default=2, help="epochs of training clips to fit on")
+    ap.add_argument("--sigma", type=float, default=4.0, help="temporal smoothing of the probe, frames")
+    args = ap.parse_args()
+
+    from tho.cli import _fresh
+    from tho.config import load_recipe
+    from tho.data.feature_cache import open_feature_cache
+
+    cfg = load_recipe(args.recipe, list(args.overrides))
+    dm, model = _fresh(cfg)
+    model.eval()
+    dm.attach_feature_cache(open_feature_cache(model.cfg, model.net.backbone))
+    dm.setup("fit")
+    dm.setup("test")
+    tr = collect(model, dm.train_dataloader(), args.epochs)
+    te = collect(model, dm.test_dataloader())
+    views = {
+        "f^g": ("fg",),
+        "joints pooled": ("pooled",),
+        "joints pooled + f^g": ("pooled", "fg"),
+        "joints concat": ("concat",),
+        "joints concat + xyz + f^g": ("concat", "xyz", "fg"),
+        "feature map + f^g": ("map", "fg"),
+    }
+    print(f"train frames {len(tr['seq'])}, test frames {len(te['seq'])} ({len(te['seq'].unique())} sequences); "
+          f"cm left of the prior's error on the test split (per frame / smoothed, sigma {args.sigma})")
+    targets = (("depth", "pelvis along the ray"), ("lateral", "pelvis across the ray"), ("rel", "root-relative joints"))
+    header = "| view | " + " | ".join(name for _, name in targets) + " |"
+    print(header)
+    print("|---|" + "--:|" * len(targets))
+    prior_row = [f"{residual(te[k], torch.zeros_like(te[k]), k):.2f}" for k, _ in targets]
+    print("| the prior (no correction) | " + " | ".join(prior_row) + " |")
+    mean_row = [f"{residual(te[k], tr[k].mean(0).expand_as(te[k]), k):.2f}" for k, _ in targets]
+    print("| the training mean error | " + " | ".join(mean_row) + " |")
+    for name, keys in views.items():
+        X = torch.cat([tr[k] for k in keys], 1)
+        Xt = torch.cat([te[k] for k in keys], 1)
+        Ytr = torch.cat([tr[k] for k, _ in targets], 1)
+        widths = [tr[k].shape[1] for k, _ in targets]
+        preds = [P.split(widths, dim=1) for P in ridge_path(X, Ytr, Xt, LAMBDAS)]
+        cells = []
+        for i, (k, _) in enumerate(targets):
+            best = min(
+                ((residual(te[k], P[i], k), residual(te[k], smooth(P[i], te["seq"], args.sigma), k), lam)
+                 for lam, P in zip(LAMBDAS, preds)),
+                key=lambda r: r[1],
+            )
+            cells.append(f"{best[0]:.2f} / {best[1]:.2f} (lambda {best[2]:g})")
+        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
