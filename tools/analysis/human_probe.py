@@ -19,7 +19,7 @@ smoothed over time per test sequence (Gaussian, ``--sigma`` frames), since the p
 temporally correlated and TIAT could average over frames. Lambda is chosen on the test split
 from a small grid, so the figures are optimistic: an upper bound of what a linear read-out gets.
 
-    python tools/analysis/human_probe.py RECIPE [--epochs N] [--sigma S] [k=v ...]
+    python tools/analysis/human_probe.py RECIPE [--epochs N] [--sigma S] [--ckpt RUN/checkpoints/best.ckpt] [k=v ...]
 """
 
 from __future__ import annotations
@@ -32,13 +32,16 @@ import torch
 LAMBDAS = (1e-1, 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6)
 
 
-def collect(model, loader, epochs: int = 1) -> dict[str, torch.Tensor]:
+def collect(model, loader, epochs: int = 1, trained=None) -> dict[str, torch.Tensor]:
+    """Per real frame: the views, the targets and the sequence index; with ``trained`` (a
+    THOSystem), also its human's correction of the prior in the targets' terms (``net_*``)."""
     from tho.model.encoder import sample_features
 
     net = model.net
     stride = net.backbone.stride
     n_j = net.cfg.n_joint_tokens
-    out: dict[str, list[torch.Tensor]] = {k: [] for k in ("fg", "pooled", "concat", "xyz", "map", "depth", "lateral", "rel", "seq")}
+    out: dict[str, list[torch.Tensor]] = {k: [] for k in ("fg", "pooled", "concat", "xyz", "map", "depth", "lateral", "rel", "seq",
+                                                 "net_depth", "net_lateral", "net_rel")}
     seq_id = 0
     with torch.no_grad():
         for _ in range(epochs):
@@ -71,10 +74,20 @@ def collect(model, loader, epochs: int = 1) -> dict[str, torch.Tensor]:
                 out["depth"].append(depth)
                 out["lateral"].append(err - depth * ray)
                 out["rel"].append(((gt - gt[:, :1]) - (joints - joints[:, :1])).flatten(1))
+                if trained is not None:  # the trained human's correction, decomposed like the error
+                    pred = trained.net(batch)
+                    pj = trained.net.body_model(pred["pred_global_orient"], pred["pred_body_pose"], pred["pred_betas"],
+                                                pred["pred_transl"], batch["gender"]).joints
+                    pj = flat(pj[:, :, :n_j]).to(joints.dtype)
+                    corr = pj[:, 0] - p
+                    along = (corr * ray).sum(1, keepdim=True)
+                    out["net_depth"].append(along)
+                    out["net_lateral"].append(corr - along * ray)
+                    out["net_rel"].append(((pj - pj[:, :1]) - (joints - joints[:, :1])).flatten(1))
                 seq = torch.arange(B)[:, None].expand(B, T).reshape(-1)[m] + seq_id
                 out["seq"].append(seq)
                 seq_id += B
-    return {k: torch.cat(v).double() if k != "seq" else torch.cat(v) for k, v in out.items()}
+    return {k: torch.cat(v).double() if k != "seq" else torch.cat(v) for k, v in out.items() if v}
 
 
 def _standardise(X: torch.Tensor, Xt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -132,6 +145,7 @@ def main() -> None:
     ap.add_argument("overrides", nargs="*")
     ap.add_argument("--epochs", type=int, default=2, help="epochs of training clips to fit on")
     ap.add_argument("--sigma", type=float, default=4.0, help="temporal smoothing of the probe, frames")
+    ap.add_argument("--ckpt", help="a trained checkpoint of this recipe: adds its human's correction as a row")
     args = ap.parse_args()
 
     from tho.cli import _fresh
@@ -145,7 +159,15 @@ def main() -> None:
     dm.setup("fit")
     dm.setup("test")
     tr = collect(model, dm.train_dataloader(), args.epochs)
-    te = collect(model, dm.test_dataloader())
+    trained = None
+    if args.ckpt:
+        from omegaconf import OmegaConf
+
+        from tho.system import THOSystem
+
+        trained = THOSystem.load_from_checkpoint(args.ckpt, map_location="cpu",
+                                                 recipe=OmegaConf.to_container(cfg, resolve=True)).eval()
+    te = collect(model, dm.test_dataloader(), trained=trained)
     views = {
         "f^g": ("fg",),
         "joints pooled": ("pooled",),
@@ -164,6 +186,9 @@ def main() -> None:
     print("| the prior (no correction) | " + " | ".join(prior_row) + " |")
     mean_row = [f"{residual(te[k], tr[k].mean(0).expand_as(te[k]), k):.2f}" for k, _ in targets]
     print("| the training mean error | " + " | ".join(mean_row) + " |")
+    if trained is not None:
+        row = [f"{residual(te[k], te['net_' + k], k):.2f}" for k, _ in targets]
+        print(f"| the trained network ({args.ckpt}) | " + " | ".join(row) + " |")
     for name, keys in views.items():
         X = torch.cat([tr[k] for k in keys], 1)
         Xt = torch.cat([te[k] for k in keys], 1)
