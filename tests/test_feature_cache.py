@@ -215,3 +215,14 @@ def test_one_datamodule_reopens_the_cache_for_each_model_it_serves(built):
         third.net.backbone.patch_embed.weight.add_(1.0)
     with pytest.raises(ValueError, match="other backbone weights"):
         validate(third)
+
+
+def test_building_the_cache_first_generates_a_missing_world(world, built, tmp_path):
+    """`tho cache build` may be the first command on a new world (as `tho fit` may): it generates
+    the world before the model reads the world's body-model files, and caches what the shared
+    world's build cached."""
+    fresh = tmp_path / "world"
+    cfg = recipe(world, tmp_path / "cache", f"paths.synthetic={fresh}")
+    root = fc.build_feature_cache(cfg, progress=False)
+    assert (fresh / "split.json").is_file() and (root / fc.MANIFEST).is_file()
+    assert fc._read_json(root / fc.MANIFEST)["weights_digest"] == fc._read_json(built[1] / fc.MANIFEST)["weights_digest"]

@@ -338,6 +338,7 @@ def build_feature_cache(
     seed = int(recipe.get("seed", 0))
     L.seed_everything(seed, workers=True, verbose=False)  # as `tho fit`, before anything is built
     dm = registry.build("datamodule", recipe["data"], path="data", body_model_cfg=recipe["body_model"], seed=seed)
+    dm.prepare_data()  # as `tho fit`: e.g. generates the synthetic world, whose body-model files THOSystem reads
     backbone = THOSystem(recipe).net.backbone
     check_frozen(backbone)
     digest = weights_digest(backbone)
@@ -351,7 +352,6 @@ def build_feature_cache(
     (root / SEQUENCES).mkdir(parents=True, exist_ok=True)
     _write_json(root / BUILDING, {"weights_digest": digest, "version": CACHE_VERSION})
 
-    dm.prepare_data()
     records = split_records(dm)
     dataset = dm.clip_dataset(records)
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
