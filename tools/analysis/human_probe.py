@@ -29,7 +29,8 @@ import math
 
 import torch
 
-LAMBDAS = (1e-1, 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6)
+# up to the training mean's limit: the feature map's Gram matrix has a trace of ~1e8
+LAMBDAS = tuple(10.0**k for k in range(-1, 10))
 
 
 def collect(model, loader, epochs: int = 1, trained=None) -> dict[str, torch.Tensor]:
@@ -38,7 +39,7 @@ def collect(model, loader, epochs: int = 1, trained=None) -> dict[str, torch.Ten
     from tho.model.encoder import sample_features
 
     net = model.net
-    stride = net.backbone.stride
+    stride = net.encoder.stride  # where the encoder samples (model.encoder.feature_stride may differ)
     n_j = net.cfg.n_joint_tokens
     out: dict[str, list[torch.Tensor]] = {k: [] for k in ("fg", "pooled", "concat", "xyz", "map", "depth", "lateral", "rel", "seq",
                                                  "net_depth", "net_lateral", "net_rel")}
@@ -91,7 +92,7 @@ def collect(model, loader, epochs: int = 1, trained=None) -> dict[str, torch.Ten
 
 
 def _standardise(X: torch.Tensor, Xt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    mu, sd = X.mean(0), X.std(0) + 1e-6
+    mu, sd = X.mean(0), X.std(0).clamp_min(1e-6)
     return (X - mu) / sd, (Xt - mu) / sd
 
 
@@ -165,8 +166,13 @@ def main() -> None:
 
         from tho.system import THOSystem
 
+        from tho.data.feature_cache import weights_digest
+
         trained = THOSystem.load_from_checkpoint(args.ckpt, map_location="cpu",
                                                  recipe=OmegaConf.to_container(cfg, resolve=True)).eval()
+        if weights_digest(trained.net.backbone) != weights_digest(model.net.backbone):
+            raise SystemExit(f"{args.ckpt}: its backbone's weights are not the recipe's, whose cached features "
+                             "the probe reads; give the recipe the checkpoint was trained with")
     te = collect(model, dm.test_dataloader(), trained=trained)
     views = {
         "f^g": ("fg",),
@@ -189,6 +195,8 @@ def main() -> None:
     if trained is not None:
         row = [f"{residual(te[k], te['net_' + k], k):.2f}" for k, _ in targets]
         print(f"| the trained network ({args.ckpt}) | " + " | ".join(row) + " |")
+        size = [f"{residual(te['net_' + k], torch.zeros_like(te['net_' + k]), k):.2f}" for k, _ in targets]
+        print("| (the size of its correction of the prior) | " + " | ".join(size) + " |")
     for name, keys in views.items():
         X = torch.cat([tr[k] for k in keys], 1)
         Xt = torch.cat([te[k] for k in keys], 1)
