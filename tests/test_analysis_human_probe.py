@@ -2,6 +2,7 @@
 and its per-sequence temporal smoothing (docs/results/diagnosis.md, section 13)."""
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import torch
@@ -10,7 +11,11 @@ _spec = importlib.util.spec_from_file_location(
     "human_probe", Path(__file__).resolve().parents[1] / "tools" / "analysis" / "human_probe.py"
 )
 probe = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(probe)
+sys.path.insert(0, str(Path(_spec.origin).parent))  # human_probe imports its sibling _load
+try:
+    _spec.loader.exec_module(probe)
+finally:
+    sys.path.pop(0)
 
 
 def _primal(X, Y, Xt, lam):

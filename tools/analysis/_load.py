@@ -31,3 +31,18 @@ def load(run: str, ckpt: str, overrides: list[str] = ()):
 def acc(x):
     """Second difference over time (the acceleration) of ``x [T, ...]``."""
     return x[2:] - 2 * x[1:-1] + x[:-2]
+
+
+def smooth_time(x, sigma: float):
+    """Gaussian smoothing over time of ``x [T, ...]`` (sigma in frames; edges renormalised)."""
+    import torch
+
+    if sigma <= 0:
+        return x
+    r = int(3 * sigma)
+    k = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=x.dtype) / sigma) ** 2)
+    T = x.shape[0]
+    flat = x.reshape(T, -1).T[:, None]  # [C, 1, T]
+    num = torch.nn.functional.conv1d(torch.nn.functional.pad(flat, (r, r)), k[None, None])
+    den = torch.nn.functional.conv1d(torch.nn.functional.pad(torch.ones(1, 1, T, dtype=x.dtype), (r, r)), k[None, None])
+    return (num / den)[:, 0].T.reshape(x.shape)

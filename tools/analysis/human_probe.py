@@ -25,9 +25,9 @@ from a small grid, so the figures are optimistic: an upper bound of what a linea
 from __future__ import annotations
 
 import argparse
-import math
 
 import torch
+from _load import smooth_time
 
 # up to the training mean's limit: the feature map's Gram matrix has a trace of ~1e8
 LAMBDAS = tuple(10.0**k for k in range(-1, 10))
@@ -37,6 +37,7 @@ def collect(model, loader, epochs: int = 1, trained=None) -> dict[str, torch.Ten
     """Per real frame: the views, the targets and the sequence index; with ``trained`` (a
     THOSystem), also its human's correction of the prior in the targets' terms (``net_*``)."""
     from tho.model.encoder import sample_features
+    from tho.model.tokenizer import global_context
 
     net = model.net
     stride = net.encoder.stride  # where the encoder samples (model.encoder.feature_stride may differ)
@@ -59,9 +60,7 @@ def collect(model, loader, epochs: int = 1, trained=None) -> dict[str, torch.Ten
                                                batch["gt_transl"], batch["gender"]).joints
                 gt = flat(gt_joints[:, :, :n_j]).to(joints.dtype)
                 K = flat(batch["K_crop"])
-                W, H = batch["image_size"][:, 0:1], batch["image_size"][:, 1:2]
-                scale = torch.cat([W, H, torch.maximum(W, H)], 1)[:, None].expand(B, T, 3)
-                fg = torch.cat([flat(prior["joints"][:, :, 0]), flat(batch["box"] / scale)], 1)
+                fg = flat(global_context(prior["joints"][:, :, 0], batch["box"], batch["image_size"][:, None].expand(B, T, 2)))
                 samples = sample_features(feats, K, joints, stride)  # [N, J, C]
                 p = joints[:, 0]
                 ray = p / p.norm(dim=1, keepdim=True)
@@ -118,17 +117,10 @@ def ridge_path(X: torch.Tensor, Y: torch.Tensor, Xt: torch.Tensor, lams) -> list
 
 def smooth(pred: torch.Tensor, seq: torch.Tensor, sigma: float) -> torch.Tensor:
     """``pred [N, k]`` smoothed over time within each sequence (frames in order), Gaussian ``sigma``."""
-    if sigma <= 0:
-        return pred
-    r = int(math.ceil(3 * sigma))
-    kernel = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=pred.dtype) / sigma) ** 2)
-    out = torch.empty_like(pred)
+    out = pred.clone()
     for s in seq.unique():
         idx = (seq == s).nonzero().squeeze(1)
-        x = pred[idx].T[:, None]  # [k, 1, n]
-        num = torch.nn.functional.conv1d(torch.nn.functional.pad(x, (r, r)), kernel.view(1, 1, -1))
-        den = torch.nn.functional.conv1d(torch.nn.functional.pad(torch.ones_like(x[:1]), (r, r)), kernel.view(1, 1, -1))
-        out[idx] = (num / den)[:, 0].T
+        out[idx] = smooth_time(pred[idx], sigma)
     return out
 
 

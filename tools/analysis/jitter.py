@@ -24,20 +24,7 @@ import sys
 import numpy as np
 import torch
 
-from _load import acc as _acc, load
-
-
-def _smooth(x: torch.Tensor, sigma: float) -> torch.Tensor:
-    """Gaussian smoothing over time of ``x [T, ...]`` (edges renormalised)."""
-    if sigma <= 0:
-        return x
-    r = int(3 * sigma)
-    k = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=x.dtype) / sigma) ** 2)
-    T = x.shape[0]
-    flat = x.reshape(T, -1).T[:, None]  # [C, 1, T]
-    num = torch.nn.functional.conv1d(torch.nn.functional.pad(flat, (r, r)), k[None, None])
-    den = torch.nn.functional.conv1d(torch.nn.functional.pad(torch.ones(1, 1, T, dtype=x.dtype), (r, r)), k[None, None])
-    return (num / den)[:, 0].T.reshape(x.shape)
+from _load import acc as _acc, load, smooth_time as _smooth
 
 
 def _smooth_the_initialiser(sigma: float) -> None:
